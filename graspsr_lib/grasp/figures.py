@@ -1,9 +1,11 @@
-"""Chapter II figures drawn from Cornell-format data (Fig 2.6: images with their rectangles)."""
+"""Chapter II figures: Fig 2.6 (Cornell-format images with their rectangles), Fig 2.8 (one image, the
+detections of several settings) and Fig 1.2 left (multigrasp on a multi-object image)."""
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
 
+import numpy as np
 from matplotlib.figure import Figure
 
 from graspsr_lib.grasp.cornell import CornellSample
@@ -34,4 +36,38 @@ def cornell_examples_figure(samples: Sequence[CornellSample], *, ncols: int = 3,
         draw_grasps(ax, sample.negatives, color=NEGATIVE_COLOR, plate_color=PLATE_COLOR, linewidth=0.8)
         draw_grasps(ax, sample.positives, color=POSITIVE_COLOR, plate_color=PLATE_COLOR, linewidth=0.8)
         ax.set_title(f"pcd{sample.image_id:04d}: {sample.object_name}", fontsize=7)
+    return fig
+
+
+def detections_figure(rgb: np.ndarray, positives: np.ndarray, panels: Sequence[tuple[str, np.ndarray]], *,
+                      ncols: int = 4, panel_width_in: float = 2.2) -> Figure:
+    """Fig 2.8: one crop ``(S, S, 3)`` per setting with its top-1 grasp ``(1, 4, 2)`` (red openings, blue
+    plates) over the ground-truth positives ``(P, 4, 2)`` (thin green), all in crop pixels."""
+    if not panels:
+        raise ValueError("detections_figure needs at least one (title, corners) panel")
+    nrows = math.ceil(len(panels) / ncols)
+    fig, axes = new_figure(ncols * panel_width_in, nrows * (panel_width_in + 0.25), nrows=nrows, ncols=ncols,
+                           squeeze=False)
+    for ax in axes.ravel():
+        ax.set_axis_off()
+    for ax, (title, corners) in zip(axes.ravel(), panels):
+        ax.imshow(rgb)
+        draw_grasps(ax, positives, color=POSITIVE_COLOR, linewidth=0.5, plate_linewidth=0.8)
+        draw_grasps(ax, corners, color=NEGATIVE_COLOR, plate_color=PLATE_COLOR, linewidth=1.4)
+        ax.set_title(title, fontsize=6.5)
+    return fig
+
+
+def multigrasp_figure(rgb: np.ndarray, corners: np.ndarray, probability: np.ndarray, *, title: str,
+                      width_in: float = 4.0) -> Figure:
+    """Fig 1.2 (left): the multigrasp output ``(K, 4, 2)`` on a multi-object image ``(H, W, 3)``, each
+    rectangle labelled with its grasp probability."""
+    fig, ax = new_figure(width_in, width_in * rgb.shape[0] / rgb.shape[1] + 0.3)
+    ax.imshow(rgb)
+    ax.set_axis_off()
+    draw_grasps(ax, corners, color=NEGATIVE_COLOR, plate_color=PLATE_COLOR, linewidth=1.2)
+    for quad, p in zip(corners, probability):
+        ax.text(quad[:, 0].mean(), quad[:, 1].mean(), f"{p:.2f}", color="yellow", fontsize=6, ha="center",
+                va="center")
+    ax.set_title(title, fontsize=8)
     return fig

@@ -71,6 +71,12 @@ class RenderedDatasetParams:
         seed: the root of every random stream.
         camera_distance_m, camera_tilt_deg, camera_roll_deg: ranges of the dataset camera (uniform).
         table_friction, object_friction: ranges of lateral friction.
+        object_image_offset_px: where the object's centre sits in the image relative to the image centre,
+            ``(du, dv)`` pixels (u right, v down), before the aim jitter: Cornell's objects are not centred
+            in the frame; on the reference subset (images 0100-0148) the mean centre of the positive
+            rectangles is (-55, +35) px from the image centre (standard deviation 18 and 25 px, which the aim
+            jitter of +-6 cm / +-5 cm reproduces). Without it, the image-centre baseline scores 33% on the
+            rendered set against 0% on the real subset.
         labelling, clutter_labelling: candidate budgets and label counts (single-object / clutter views).
         gripper: the labelling gripper.
     """
@@ -84,6 +90,7 @@ class RenderedDatasetParams:
     camera_tilt_deg: tuple[float, float] = (0.0, 25.0)
     camera_roll_deg: tuple[float, float] = (-10.0, 10.0)
     object_friction: tuple[float, float] = (0.7, 1.0)
+    object_image_offset_px: tuple[float, float] = (-55.0, 35.0)
     labelling: labeller.LabellerConfig = field(default_factory=labeller.LabellerConfig)
     clutter_labelling: labeller.LabellerConfig = field(
         default_factory=lambda: labeller.LabellerConfig(max_candidates=20, max_positives=3, max_negatives=2)
@@ -115,6 +122,14 @@ class RenderedDatasetParams:
     def paper(cls) -> RenderedDatasetParams:
         """240 objects (Cornell's count), about 890 views (Cornell: 885), 100 clutter scenes."""
         return cls(n_objects=240, images_per_object=3.7, n_clutter_images=100)
+
+    @classmethod
+    def named(cls, size: str) -> RenderedDatasetParams:
+        """The parameters of a named size: ``"smoke"``, ``"default"`` or ``"paper"``."""
+        sizes = {"smoke": cls.smoke, "default": cls.default, "paper": cls.paper}
+        if size not in sizes:
+            raise ValueError(f"rendered dataset size {size!r}: expected one of {sorted(sizes)}")
+        return sizes[size]()
 
     def views_per_object(self) -> list[int]:
         """Views of each object: floor or ceiling of ``images_per_object``, deterministic in the seed, so
@@ -175,19 +190,26 @@ def _build_scene(seed: list[int], rng: np.random.Generator, gripper: labeller.La
 
 
 def _dataset_camera(params: RenderedDatasetParams, rng: np.random.Generator, target_xy: np.ndarray) -> camera.CameraSpec:
-    """A randomised Kinect-like camera aimed near ``target_xy`` on the table (leaning back towards -y)."""
+    """A randomised Kinect-like camera aimed near ``target_xy`` on the table (leaning back towards -y), then
+    re-aimed so that ``target_xy`` appears about :attr:`RenderedDatasetParams.object_image_offset_px` from the
+    image centre, where Cornell's objects sit."""
     target = (float(target_xy[0] + rng.uniform(-0.06, 0.06)), float(target_xy[1] + rng.uniform(-0.05, 0.05)), 0.0)
     image_noise = camera.ImageNoise(
         blur_sigma_px=float(rng.uniform(0.3, 1.0)), gain_jitter=0.02, noise_std=float(rng.uniform(1.0, 4.0))
     )
-    return camera.kinect_dataset_camera(
-        distance_m=float(rng.uniform(*params.camera_distance_m)),
-        tilt_deg=float(rng.uniform(*params.camera_tilt_deg)),
-        azimuth_deg=float(-90 + rng.uniform(-20, 20)),
-        roll_deg=float(rng.uniform(*params.camera_roll_deg)),
-        target=target,
-        image_noise=image_noise,
-    )
+    pose = {"distance_m": float(rng.uniform(*params.camera_distance_m)),
+            "tilt_deg": float(rng.uniform(*params.camera_tilt_deg)),
+            "azimuth_deg": float(-90 + rng.uniform(-20, 20)),
+            "roll_deg": float(rng.uniform(*params.camera_roll_deg))}
+    spec = camera.kinect_dataset_camera(**pose, target=target, image_noise=image_noise)
+    du, dv = params.object_image_offset_px
+    if du == 0.0 and dv == 0.0:
+        return spec
+    k = spec.intrinsics
+    ray = camera.pixel_rays(spec, np.array([[k.cx - du, k.cy - dv]]))[0]
+    eye = np.asarray(spec.pose.eye)
+    aim = eye + ray * (-eye[2] / ray[2])
+    return camera.kinect_dataset_camera(**pose, target=(float(aim[0]), float(aim[1]), 0.0), image_noise=image_noise)
 
 
 def _sensor_outputs(spec: camera.CameraSpec, frame: camera.RGBD, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:

@@ -9,6 +9,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from graspsr_lib import paths
+from graspsr_lib.grasp.detect import add_detect_command, run_detect
 from graspsr_lib.report.build import write_report
 from graspsr_lib.runner import notebooks as nbs
 from graspsr_lib.runner.execute import DataRoles, RunResult, prepare, run_notebook
@@ -43,6 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument("--only", default=None, help="glob pattern on notebook names, e.g. '0[12]_*'")
     _add_run_options(reproduce)
     add_upscale_command(sub)
+    add_detect_command(sub)
     data = sub.add_parser("data", help="build the embedded datasets explicitly")
     data.add_argument("action", choices=["build"], help="build (or find in the cache) the rendered dataset")
     data.add_argument("--size", choices=["smoke", "default", "paper"], default="default",
@@ -109,9 +111,7 @@ def cmd_data_build(size: str, workers: int) -> int:
     """Build the rendered Cornell-format dataset of ``size`` and print its root."""
     from graspsr_lib.robot.rendered_dataset import RenderedDatasetParams, build_rendered_dataset
 
-    params = {"smoke": RenderedDatasetParams.smoke, "default": RenderedDatasetParams.default,
-              "paper": RenderedDatasetParams.paper}[size]()
-    print(build_rendered_dataset(params, workers=workers))
+    print(build_rendered_dataset(RenderedDatasetParams.named(size), workers=workers))
     return 0
 
 
@@ -126,6 +126,8 @@ def main(argv: list[str] | None = None) -> int:
             return cmd_data_build(args.size, args.workers)
         if args.command == "upscale":
             return run_upscale(args)
+        if args.command == "detect":
+            return run_detect(args)
         if args.command == "reproduce":
             specs = [s for s in nbs.discover() if args.only is None or fnmatch.fnmatch(s.name, args.only)]
             if not specs:

@@ -1,0 +1,164 @@
+"""``graspsr detect RGB [DEPTH]``: grasps for a user's own image from a trained detector checkpoint.
+
+The image goes through the test-time protocol of the Cornell evaluation: the centred 360x360 window
+(:func:`~graspsr_lib.grasp.crop.evaluation_crop`), resized to the detector's input size (224 for "Ours
+224"); an image smaller than 360 in a side is used whole (the detector is fully convolutional; at least
+32 pixels, the stride, per side). The most probable grasps after rectangle NMS are written as JSON in
+the image's pixel coordinates, and drawn on the image as an overlay PNG.
+
+Inputs: an 8-bit RGB image (3 channels; grey, alpha or 16-bit images are refused with the reason); the
+depth, needed by RG-D detectors, as a float TIFF in metres (Cornell's ``d.tiff``) or a 16-bit PNG in
+millimetres; it must be finite (holes as 0) and the size of the image.
+
+Default checkpoint: ``results/default/03_cornell_grasp_detection/ours360.pt``, the default profile's
+Ours(360) (Darknet-19, offset, RGB), committed with its provenance.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import tifffile
+import torch
+
+from graspsr_lib import paths
+from graspsr_lib.grasp.crop import CROP_SIZE_PX, CropWindow, crop_sample, evaluation_crop
+from graspsr_lib.grasp.detector import GraspDetector, load_checkpoint
+from graspsr_lib.grasp.encoding import STRIDE_PX
+from graspsr_lib.grasp.inference import Detections, multigrasp
+from graspsr_lib.grasp.training import network_input
+from graspsr_lib.report.atomic import atomic_write_bytes, atomic_write_text
+
+TRAINING_NOTEBOOK = "03_cornell_grasp_detection"
+DEFAULT_CHECKPOINT_NAME = "ours360.pt"
+
+
+def default_checkpoint(profile: str = "default") -> Path:
+    """``results/<profile>/03_cornell_grasp_detection/ours360.pt``."""
+    return paths.results_dir(profile) / TRAINING_NOTEBOOK / DEFAULT_CHECKPOINT_NAME
+
+
+def read_rgb(path: Path) -> np.ndarray:
+    """uint8 ``(H, W, 3)`` RGB from an 8-bit 3-channel image file; ``ValueError`` naming the file otherwise."""
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise FileNotFoundError(f"{path}: no image file there (or not readable as one)")
+    if image.dtype != np.uint8:
+        raise ValueError(f"{path}: {image.dtype} pixels; expected an 8-bit RGB image")
+    if image.ndim != 3 or image.shape[2] != 3:
+        channels = 1 if image.ndim == 2 else image.shape[2]
+        raise ValueError(f"{path}: {channels} channel(s); expected an RGB image with 3 channels")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
+def read_depth(path: Path, shape: tuple[int, int]) -> np.ndarray:
+    """float32 ``(H, W)`` metres from a float TIFF (metres) or a 16-bit PNG (millimetres)."""
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no depth file there")
+    if path.suffix.lower() in (".tif", ".tiff"):
+        depth = np.asarray(tifffile.imread(path), dtype=np.float32)
+    else:
+        raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if raw is None or raw.dtype != np.uint16 or raw.ndim != 2:
+            raise ValueError(f"{path}: expected a float TIFF in metres or a single-channel 16-bit PNG in millimetres")
+        depth = raw.astype(np.float32) / 1000.0
+    if depth.shape != shape:
+        raise ValueError(f"{path}: depth of shape {depth.shape}; expected {shape}, the image's (H, W)")
+    if not np.isfinite(depth).all():
+        raise ValueError(f"{path}: {int((~np.isfinite(depth)).sum())} NaN or infinite depth values; expected "
+                         "finite depth in metres with holes as 0")
+    return depth
+
+
+def detection_window(shape: tuple[int, int], input_size: int) -> CropWindow:
+    """The centred 360 window resized to ``input_size``; the whole image (square crop of its short side)
+    when a side is under 360. ``ValueError`` when a side is under the 32-pixel stride."""
+    height, width = shape
+    if min(height, width) < STRIDE_PX:
+        raise ValueError(f"image of {width}x{height} pixels; expected at least {STRIDE_PX} pixels per side "
+                         "(the detector's stride)")
+    size = min(CROP_SIZE_PX, height, width)
+    return evaluation_crop(shape, size=size, output_size=input_size if size == CROP_SIZE_PX else size)
+
+
+def detect_image(model: GraspDetector, rgb: np.ndarray, depth: np.ndarray | None, *, k: int = 5) -> Detections:
+    """The ``k`` most probable grasps (after NMS) of ``model`` on an image, in image pixels."""
+    if model.config.channels == "rgd" and depth is None:
+        raise ValueError("this checkpoint is an RG-D detector: pass the DEPTH file as well")
+    window = detection_window(rgb.shape[:2], model.config.input_size[0])
+    sample = crop_sample(rgb, depth if depth is not None else np.zeros(rgb.shape[:2], np.float32),
+                         np.zeros((0, 4, 2)), np.zeros((0, 4, 2)), window)
+    x = torch.from_numpy(network_input(sample, model.config.channels))[None]
+    model.eval()
+    with torch.no_grad():
+        decoded = model.decode(model(x))
+    return multigrasp(decoded, k=k, window=window)[0]
+
+
+def detections_json(detections: Detections, *, image: Path, checkpoint: Path, model: GraspDetector) -> dict[str, Any]:
+    """JSON-ready grasps: centre, angle (degrees, anticlockwise as displayed), opening ``w`` and plate ``h``
+    (pixels), probability and the four corners (``p0 -> p1`` the opening), most probable first."""
+    return {
+        "image": str(image), "checkpoint": str(checkpoint), "detector": model.config.describe(),
+        "coordinates": "image pixels, x right, y down; theta anticlockwise as displayed",
+        "grasps": [{"x": float(g[0]), "y": float(g[1]), "theta_deg": float(np.degrees(g[2])), "w": float(g[3]),
+                    "h": float(g[4]), "probability": float(p), "corners": c.round(3).tolist()}
+                   for g, p, c in zip(detections.grasps, detections.probability, detections.corners)],
+    }
+
+
+def overlay_png(rgb: np.ndarray, detections: Detections, path: Path) -> None:
+    """Draw the grasps on the image (top-1 thick; opening edges red, plates blue) and write a PNG."""
+    canvas = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+    for rank, corners in reversed(list(enumerate(detections.corners))):
+        pts = np.round(corners - 0.5).astype(np.int32)
+        thickness = 3 if rank == 0 else 1
+        for a, b, colour in ((0, 1, (0, 0, 255)), (2, 3, (0, 0, 255)), (1, 2, (255, 0, 0)), (3, 0, (255, 0, 0))):
+            cv2.line(canvas, tuple(pts[a]), tuple(pts[b]), colour, thickness, cv2.LINE_AA)
+    ok, encoded = cv2.imencode(".png", canvas)
+    if not ok:
+        raise OSError(f"{path}: the overlay could not be encoded as PNG")
+    atomic_write_bytes(path, encoded.tobytes())
+
+
+def add_detect_command(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``detect RGB [DEPTH] [--checkpoint PATH] [--top-k K] [--out-dir DIR]``."""
+    parser = subparsers.add_parser("detect", help="grasps for your own RGB(-D) image from a trained detector")
+    parser.add_argument("rgb", type=Path, help="8-bit RGB image (PNG, JPEG, ...)")
+    parser.add_argument("depth", type=Path, nargs="?", default=None,
+                        help="depth: float TIFF in metres or 16-bit PNG in millimetres (RG-D detectors)")
+    parser.add_argument("--checkpoint", type=Path, default=None,
+                        help=f"detector checkpoint (default: the default profile's {DEFAULT_CHECKPOINT_NAME})")
+    parser.add_argument("--top-k", type=int, default=5, help="grasps kept after NMS")
+    parser.add_argument("--out-dir", type=Path, default=None, help="where the JSON and PNG go (default: beside RGB)")
+    return parser
+
+
+def run_detect(args: argparse.Namespace) -> int:
+    """Run ``detect``: write ``<stem>_grasps.json`` and ``<stem>_grasps.png``; print their paths."""
+    try:
+        checkpoint = args.checkpoint or default_checkpoint()
+        if not checkpoint.is_file():
+            raise FileNotFoundError(f"no detector checkpoint at {checkpoint}: pass --checkpoint or run "
+                                    f"`graspsr run {TRAINING_NOTEBOOK}` first")
+        model = load_checkpoint(checkpoint).model
+        rgb = read_rgb(args.rgb)
+        depth = read_depth(args.depth, rgb.shape[:2]) if args.depth is not None else None
+        detections = detect_image(model, rgb, depth, k=args.top_k)
+        out_dir = args.out_dir or args.rgb.parent
+        out_dir.mkdir(parents=True, exist_ok=True)
+        json_path, png_path = out_dir / f"{args.rgb.stem}_grasps.json", out_dir / f"{args.rgb.stem}_grasps.png"
+        atomic_write_text(json_path, json.dumps(detections_json(detections, image=args.rgb, checkpoint=checkpoint,
+                                                                 model=model), indent=1))
+        overlay_png(rgb, detections, png_path)
+    except (FileNotFoundError, ValueError, OSError) as error:
+        print(f"graspsr detect: error: {error}", file=sys.stderr)
+        return 2
+    print(json_path)
+    print(png_path)
+    return 0

@@ -1,0 +1,380 @@
+"""Training the grasp detector (thesis Section 2.3.1): augmented epochs, checkpoints, resume, selection, cache.
+
+One training run (:func:`train_detector`):
+
+* each epoch draws a fresh augmentation of every training image (:mod:`graspsr_lib.grasp.augment`) from a
+  generator seeded by ``(seed, epoch)``, visits the images in an order drawn from the same generator, and
+  takes Adam steps on :func:`~graspsr_lib.grasp.loss.grasp_loss`; the learning rate follows a cosine
+  schedule computed from the epoch number;
+* after each epoch the model is scored on the validation images (the label-free evaluation crop, no
+  augmentation) by the rectangle metric at the selection threshold; the weights of the best epoch are kept
+  (model selection on a validation part of the training folds only, never on the test fold);
+* after each epoch a checkpoint (weights, optimizer state, history, best weights) is written atomically, so
+  a killed run resumes where it stopped. Nothing else carries state between epochs (the per-epoch generator
+  is a function of the seed and the epoch, no dropout is used, batch norm is deterministic), so on the same
+  machine and thread count a resumed run ends with the same weights as an uninterrupted one.
+
+:func:`cached_detector` keys a finished run by a sha256 of the detector spec, the training config and the
+data (image ids and the sha256 of every file read), so later notebooks (the robot trials) reuse it.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import shutil
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+import pandas as pd
+import torch
+from tqdm.auto import tqdm
+
+from graspsr_lib.grasp.augment import AugmentConfig, augmented_sample, random_transform
+from graspsr_lib.grasp.cornell import CornellDataset, CornellSample
+from graspsr_lib.grasp.crop import CROP_SIZE_PX, CroppedSample, crop_sample, evaluation_crop, rgd_input
+from graspsr_lib.grasp.detector import (
+    GraspDetector,
+    build_detector,
+    load_checkpoint,
+    save_checkpoint,
+)
+from graspsr_lib.grasp.loss import LossConfig, grasp_loss
+from graspsr_lib.grasp.metric import THESIS_JACCARD_THRESHOLDS, rectangle_metric_at_thresholds
+from graspsr_lib.report.atomic import atomic_write_text
+
+CHECKPOINT_NAME = "last.pt"
+MODEL_NAME = "model.pt"
+RECORD_NAME = "training.json"
+
+
+class LoadedImage(NamedTuple):
+    """One Cornell-format image in memory: uint8 ``(480, 640, 3)`` RGB, float32 ``(480, 640)`` depth in metres,
+    rectangles ``(P, 4, 2)`` / ``(Q, 4, 2)`` in image pixels."""
+
+    image_id: int
+    object_id: int
+    rgb: np.ndarray
+    depth: np.ndarray
+    positives: np.ndarray
+    negatives: np.ndarray
+
+
+def load_images(dataset: CornellDataset, indices: Sequence[int] | None = None, *, depth: bool = True,
+                progress: bool = True) -> list[LoadedImage]:
+    """Read the images at ``indices`` (all by default) into memory; depth is read only when ``depth``
+    (else zeros), since the RGB rows need none."""
+    chosen = range(len(dataset)) if indices is None else [int(i) for i in indices]
+    out = []
+    for i in tqdm(chosen, desc="reading images", disable=not progress, mininterval=2.0):
+        sample: CornellSample = dataset[i]
+        rgb = sample.load_rgb()
+        d = sample.load_depth() if depth else np.zeros(rgb.shape[:2], np.float32)
+        if depth and not np.isfinite(d).all():
+            d = np.where(np.isfinite(d), d, 0.0).astype(np.float32)
+        out.append(LoadedImage(sample.image_id, sample.object_id, rgb, d, sample.positives, sample.negatives))
+    return out
+
+
+@dataclass(frozen=True)
+class DetectorSpec:
+    """What to build: the arguments of :func:`~graspsr_lib.grasp.detector.build_detector` that a run varies.
+
+    ``pretrained``: path of local ImageNet weights or ``None`` (random initialisation, recorded as such).
+    """
+
+    backbone: str
+    input_size: int
+    offset: bool = True
+    channels: str = "rgb"
+    width_mult: float = 1.0
+    pretrained: str | None = None
+
+    def build(self, seed: int) -> GraspDetector:
+        """The detector with weights initialised from ``torch.manual_seed(seed)``."""
+        torch.manual_seed(seed)
+        return build_detector(
+            self.backbone, input_size=self.input_size, width_mult=self.width_mult, offset=self.offset,
+            channels=self.channels, pretrained=None if self.pretrained is None else Path(self.pretrained),
+        )
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def label(self) -> str:
+        """E.g. ``Darknet-19 360 offset RGB``."""
+        names = {"alexnet": "AlexNet", "darknet19": "Darknet-19", "resnet50": "ResNet-50"}
+        data = {"rgb": "RGB", "rgd": "RG-D"}[self.channels]
+        return f"{names.get(self.backbone, self.backbone)} {self.input_size} {'offset' if self.offset else 'no offset'} {data}"
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """How a detector is trained; ``as_dict()`` goes with every result.
+
+    ``epochs`` passes over the training images, ``batch_size`` images per step, Adam with
+    ``learning_rate`` (cosine decay to 5% over the epochs after ``warmup_epochs`` of linear warm-up) and
+    ``weight_decay``; ``bf16`` autocast and ``channels_last`` memory layout (both much faster on CPUs with
+    AMX); ``selection_jaccard``: the Jaccard threshold of the validation accuracy that selects the epoch.
+    """
+
+    epochs: int = 30
+    batch_size: int = 8
+    learning_rate: float = 1e-3
+    weight_decay: float = 5e-4
+    warmup_epochs: int = 1
+    seed: int = 0
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    bf16: bool = False
+    channels_last: bool = True
+    selection_jaccard: float = 0.25
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"TrainConfig.{name}: expected a positive integer, got {value!r}")
+        if not self.learning_rate > 0:
+            raise ValueError(f"TrainConfig.learning_rate: expected > 0, got {self.learning_rate}")
+        if self.selection_jaccard not in THESIS_JACCARD_THRESHOLDS:
+            raise ValueError(f"TrainConfig.selection_jaccard: expected one of {THESIS_JACCARD_THRESHOLDS}, "
+                             f"got {self.selection_jaccard}")
+
+    def as_dict(self) -> dict[str, Any]:
+        values = asdict(self)
+        values["augment"] = self.augment.as_dict()
+        values["loss"] = self.loss.as_dict()
+        return values
+
+    def learning_rate_at(self, epoch: int) -> float:
+        """Learning rate of ``epoch`` (0-based): linear warm-up, then cosine from ``learning_rate`` to 5% of it."""
+        if epoch < self.warmup_epochs:
+            return self.learning_rate * (epoch + 1) / (self.warmup_epochs + 1)
+        span = max(1, self.epochs - self.warmup_epochs)
+        progress = (epoch - self.warmup_epochs) / span
+        return self.learning_rate * (0.05 + 0.95 * 0.5 * (1.0 + math.cos(math.pi * progress)))
+
+
+def network_input(sample: CroppedSample, channels: str) -> np.ndarray:
+    """float32 ``(3, S, S)`` in [0, 1]: RGB / 255, or R, G and normalised depth for ``"rgd"``."""
+    if channels == "rgb":
+        image = sample.rgb.astype(np.float32) / 255.0
+    elif channels == "rgd":
+        image = rgd_input(sample.rgb, sample.depth)
+    else:
+        raise ValueError(f"channels: expected 'rgb' or 'rgd', got {channels!r}")
+    return np.ascontiguousarray(image.transpose(2, 0, 1))
+
+
+def evaluation_samples(images: Sequence[LoadedImage], input_size: int) -> list[CroppedSample]:
+    """The label-free test crop of every image (360 window, resized to ``input_size``)."""
+    out = []
+    for image in images:
+        window = evaluation_crop(image.rgb.shape[:2], size=CROP_SIZE_PX, output_size=input_size)
+        out.append(crop_sample(image.rgb, image.depth, image.positives, image.negatives, window))
+    return out
+
+
+def _as_batch(inputs: np.ndarray, channels_last: bool) -> torch.Tensor:
+    """``(N, 3, S, S)`` float32 array -> tensor, in channels-last memory layout when asked."""
+    x = torch.from_numpy(inputs)
+    return x.contiguous(memory_format=torch.channels_last) if channels_last else x
+
+
+def predict_top1(model: GraspDetector, samples: Sequence[CroppedSample], channels: str, *,
+                 bf16: bool = False, channels_last: bool = True, batch_size: int = 16) -> np.ndarray:
+    """Top-1 grasps ``(N, 5)`` ``[x, y, theta, w, h]`` in crop pixels (eval mode, no gradient)."""
+    model.eval()
+    out = []
+    with torch.no_grad():
+        for start in range(0, len(samples), batch_size):
+            chunk = samples[start : start + batch_size]
+            x = _as_batch(np.stack([network_input(s, channels) for s in chunk]), channels_last)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                raw = model(x)
+            decoded = model.decode(raw.float())
+            best = decoded.probability.argmax(dim=1)
+            out.append(decoded.grasps[torch.arange(len(best)), best].double().numpy())
+    return np.concatenate(out) if out else np.zeros((0, 5))
+
+
+def accuracy(grasps: np.ndarray, samples: Sequence[CroppedSample]) -> tuple[dict[float, float], int]:
+    """Rectangle-metric accuracy (%) of top-1 ``grasps`` ``(N, 5)`` at the thesis's four thresholds over the
+    scorable samples, and the number of samples not scorable (no positive inside the crop)."""
+    scorable = [i for i, s in enumerate(samples) if s.scorable]
+    if not scorable:
+        return {float(t): math.nan for t in THESIS_JACCARD_THRESHOLDS}, len(samples)
+    correct = rectangle_metric_at_thresholds(grasps[scorable], [samples[i].positives for i in scorable])
+    return {t: 100.0 * float(v.mean()) for t, v in correct.items()}, len(samples) - len(scorable)
+
+
+class TrainedDetector(NamedTuple):
+    """A finished run: the model at its selected epoch, the per-epoch history, and the record saved with it."""
+
+    model: GraspDetector
+    history: pd.DataFrame
+    record: dict[str, Any]
+
+
+def _epoch(model: GraspDetector, optimizer: torch.optim.Optimizer, images: Sequence[LoadedImage],
+           spec: DetectorSpec, config: TrainConfig, epoch: int, progress: bool) -> dict[str, float]:
+    rng = np.random.default_rng([config.seed, epoch])
+    for group in optimizer.param_groups:
+        group["lr"] = config.learning_rate_at(epoch)
+    order = rng.permutation(len(images))
+    samples = []
+    for i in order:
+        image = images[i]
+        transform = random_transform(rng, image.rgb.shape[:2], size=CROP_SIZE_PX, output_size=spec.input_size,
+                                     config=config.augment)
+        sample = augmented_sample(image.rgb, image.depth, image.positives, image.negatives, transform)
+        if sample.scorable:
+            samples.append(sample)
+    model.train()
+    totals = {"loss": 0.0, "steps": 0, "images": len(samples), "skipped": len(order) - len(samples)}
+    bar = tqdm(range(0, len(samples), config.batch_size), desc=f"epoch {epoch + 1}/{config.epochs}",
+               disable=not progress, leave=False, mininterval=2.0)
+    for start in bar:
+        chunk = samples[start : start + config.batch_size]
+        x = _as_batch(np.stack([network_input(s, spec.channels) for s in chunk]), config.channels_last)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.bf16):
+            raw = model(x)
+        targets = model.encode_targets([s.positives for s in chunk], raw.shape[-2:], assignment=config.loss.assignment)
+        terms = grasp_loss(raw.float(), targets, config.loss)
+        optimizer.zero_grad(set_to_none=True)
+        terms.total.backward()
+        optimizer.step()
+        totals["loss"] += float(terms.total.detach())
+        totals["steps"] += 1
+    return {"train_loss": totals["loss"] / max(1, totals["steps"]), "train_images": totals["images"],
+            "train_skipped": totals["skipped"]}
+
+
+def train_detector(spec: DetectorSpec, train: Sequence[LoadedImage], val: Sequence[LoadedImage],
+                   config: TrainConfig, run_dir: Path, *, progress: bool = True) -> TrainedDetector:
+    """Train (or resume) a detector in ``run_dir``; returns the model at the best validation epoch.
+
+    ``run_dir`` holds :data:`CHECKPOINT_NAME` after every epoch; when present at the start, training
+    resumes from it (its spec and config must match). With no validation images the last epoch is kept.
+    """
+    if not train:
+        raise ValueError("train: expected at least one training image")
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    model = spec.build(config.seed)
+    if config.channels_last:
+        model = model.to(memory_format=torch.channels_last)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
+    val_samples = evaluation_samples(val, spec.input_size)
+    history: list[dict[str, Any]] = []
+    best: dict[str, Any] = {"epoch": -1, "score": -math.inf, "state": None}
+    start_epoch, elapsed = 0, 0.0
+    checkpoint = run_dir / CHECKPOINT_NAME
+    identity = {"spec": spec.as_dict(), "train_config": config.as_dict()}
+    if checkpoint.is_file():
+        state = torch.load(checkpoint, map_location="cpu", weights_only=False)
+        if state["identity"] != identity:
+            raise ValueError(f"{checkpoint}: a checkpoint of another run ({state['identity']}); expected "
+                             f"{identity}; delete the folder to start again")
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        history, best, start_epoch, elapsed = state["history"], state["best"], state["epoch"] + 1, state["elapsed_s"]
+    for epoch in range(start_epoch, config.epochs):
+        tic = time.perf_counter()
+        row: dict[str, Any] = {"epoch": epoch + 1, "learning_rate": config.learning_rate_at(epoch)}
+        row.update(_epoch(model, optimizer, train, spec, config, epoch, progress))
+        if val_samples:
+            grasps = predict_top1(model, val_samples, spec.channels, bf16=config.bf16,
+                                  channels_last=config.channels_last)
+            scores, _ = accuracy(grasps, val_samples)
+            row.update({f"val_{int(round(t * 100))}": v for t, v in scores.items()})
+            score = scores[config.selection_jaccard]
+        else:
+            score = float(epoch)
+        elapsed += time.perf_counter() - tic
+        row["elapsed_s"] = elapsed
+        history.append(row)
+        if score > best["score"]:
+            best = {"epoch": epoch + 1, "score": score,
+                    "state": {k: v.detach().clone() for k, v in model.state_dict().items()}}
+        _save_state(checkpoint, identity, model, optimizer, history, best, epoch, elapsed)
+    model.load_state_dict(best["state"])
+    model.eval()
+    record = {**identity, "best_epoch": best["epoch"], "best_val_score": best["score"],
+              "n_train": len(train), "n_val": len(val), "train_seconds": elapsed,
+              "pretrained": model.pretrained is not None or spec.pretrained is not None}
+    return TrainedDetector(model=model, history=pd.DataFrame(history), record=record)
+
+
+def _save_state(path: Path, identity: dict[str, Any], model: GraspDetector, optimizer: torch.optim.Optimizer,
+                history: list[dict[str, Any]], best: dict[str, Any], epoch: int, elapsed: float) -> None:
+    partial = path.with_suffix(".partial")
+    torch.save({"identity": identity, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
+                "history": history, "best": best, "epoch": epoch, "elapsed_s": elapsed}, partial)
+    partial.replace(path)
+
+
+def sample_files(sample: CornellSample) -> list[Path]:
+    """The files one Cornell sample is read from (RGB, depth or point cloud, rectangle files)."""
+    stem = sample.folder / f"pcd{sample.image_id:04d}"
+    files = [sample.rgb_path, *(p for p in (sample.depth_path, sample.pcd_path) if p is not None)]
+    return files + [p for p in (Path(f"{stem}cpos.txt"), Path(f"{stem}cneg.txt")) if p.is_file()]
+
+
+def data_signature(dataset: CornellDataset, indices: Sequence[int]) -> str:
+    """sha256 over the image ids at ``indices`` and the bytes of every file they are read from."""
+    digest = hashlib.sha256()
+    for i in indices:
+        sample = dataset[int(i)]
+        digest.update(f"{sample.image_id}:{sample.object_id};".encode())
+        for path in sample_files(sample):
+            digest.update(hashlib.sha256(path.read_bytes()).digest())
+    return digest.hexdigest()
+
+
+def run_key(spec: DetectorSpec, config: TrainConfig, train_signature: str, val_signature: str) -> str:
+    """The cache key of a run: 16 hex digits of a sha256 of everything that decides its weights."""
+    payload = json.dumps({"spec": spec.as_dict(), "config": config.as_dict(), "train": train_signature,
+                          "val": val_signature, "torch": torch.__version__}, sort_keys=True)
+    return hashlib.sha256(payload.encode()).hexdigest()[:16]
+
+
+def cached_detector(spec: DetectorSpec, config: TrainConfig, dataset: CornellDataset,
+                    train_indices: Sequence[int], val_indices: Sequence[int], cache_root: Path, *,
+                    images: dict[int, LoadedImage] | None = None, progress: bool = True) -> TrainedDetector:
+    """Train once and cache under ``cache_root/<key>``; later calls with the same spec, config and data load it.
+
+    ``images`` (position -> loaded image) avoids re-reading images shared by several runs. An unfinished
+    run resumes from its checkpoint in ``cache_root/<key>.partial``.
+    """
+    key = run_key(spec, config, data_signature(dataset, train_indices), data_signature(dataset, val_indices))
+    final = Path(cache_root) / key
+    if (final / MODEL_NAME).is_file():
+        record = json.loads((final / RECORD_NAME).read_text())
+        loaded = load_checkpoint(final / MODEL_NAME)
+        return TrainedDetector(model=loaded.model.eval(), history=pd.DataFrame(record["history"]),
+                               record={**record["record"], "from_cache": True, "key": key})
+    partial = Path(cache_root) / f"{key}.partial"
+
+    def take(indices: Sequence[int]) -> list[LoadedImage]:
+        if images is None:
+            return load_images(dataset, indices, depth=spec.channels == "rgd", progress=progress)
+        return [images[int(i)] for i in indices]
+
+    result = train_detector(spec, take(train_indices), take(val_indices), config, partial, progress=progress)
+    record = {**result.record, "key": key, "from_cache": False}
+    save_checkpoint(result.model, partial / MODEL_NAME, extra={"record": record})
+    atomic_write_text(partial / RECORD_NAME, json.dumps({"record": record,
+                                                         "history": result.history.to_dict("records")},
+                                                        indent=1, default=float))
+    (partial / CHECKPOINT_NAME).unlink()
+    if final.exists():
+        shutil.rmtree(final)
+    partial.rename(final)
+    return TrainedDetector(model=result.model, history=result.history, record=record)
+

@@ -1,0 +1,805 @@
+"""Simulated robot grasp trials (thesis Section 2.3.2, Table 2.2, Fig. 2.9).
+
+**Protocol.** After the learning-based calibration (:func:`learn_calibration`, the automatic placements of
+:mod:`graspsr_lib.robot.calibration`), each of the six novel objects is dropped ``repetitions`` times at a
+random reachable pose (:func:`place_object`). The arm is parked out of view, the robot camera's 360x360
+workspace crop (:meth:`~graspsr_lib.robot.workspace.RobotWorkspace.capture_crop`) goes to the method, its
+top grasp is mapped to the robot with the *learned* map (never the simulator's camera model), the gripper
+opens to its maximum (27.5 mm, the thesis's known ``w``; the predicted width is only reported), the arm
+approaches from above, closes, lifts ``lift_mm`` and holds. A trial succeeds when the object stays lifted
+for ``hold_s`` (3 s). Failures are ``no detection`` (empty detections), ``unreachable`` (the pose is
+outside the arm's reach or joint ranges), ``missed`` (not lifted) and ``slipped`` (lifted, dropped before
+``hold_s``).
+
+**Grasp height.** The thesis's 4-axis arm needs a height the 5-D grasp does not give; it comes from the
+crop's depth, the same rule for every method (:func:`plan_grasp`): the table plane is fitted to the crop's
+depth, heights are read along the jaw line over the finger width, and the fingertips go as low as the
+surface under the open fingers allows (1 mm above it, at least 1 mm above the table), but no deeper than
+the fingers are long below the object's top.
+
+**Fairness.** Trial seeds depend on the experiment seed, the object and the repetition only, so every
+method meets the same object poses; each trial of :func:`run_trials` runs in a fresh build of the same
+set-up (same camera, crop and table), so trials do not depend on each other or on their order.
+
+**Reference rows** (not learned; they see the scene through a :class:`TrialObservation`):
+:class:`RandomMaskGrasp` (a floor: random centre on the object's mask, random angle) and
+:class:`OracleGrasp` (a ceiling: geometric candidates from the mask and depth, each executed in a saved
+state of the scene with the real gripper, the best verified one executed).
+"""
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Protocol, runtime_checkable
+
+import cv2
+import numpy as np
+import pandas as pd
+import pybullet as p
+from tqdm import tqdm
+
+from graspsr_lib.grasp.inference import Detections
+from graspsr_lib.grasp.rectangles import grasp_to_corners
+from graspsr_lib.robot import calibration as cal
+from graspsr_lib.robot.arm import (FINGER_LENGTH_M, FINGER_THICKNESS_M, FINGER_WIDTH_M, TCP_ABOVE_FINGERTIP_M,
+                                   UnreachablePoseError, inverse_kinematics, max_height_mm, yaw_within_wrist_range)
+from graspsr_lib.robot.objects import NOVEL_OBJECTS, load_novel_object
+from graspsr_lib.robot.workspace import RobotWorkspace, WorkspaceConfig, build_workspace, sample_workspace_xy
+
+NOVEL_OBJECT_ORDER: tuple[str, ...] = tuple(NOVEL_OBJECTS)
+"""Table 2.2's rows: toothbrush, candy, earphone cap, cable, styrofoam bowl, L-wrench."""
+FAILURES: tuple[str, ...] = ("no detection", "unreachable", "missed", "slipped")
+HOLD_CHECK_S = 0.05
+"""Interval (s) at which the hold is checked."""
+LIFTED_FRACTION = 0.5
+"""An object counts as lifted while it is at least this fraction of the achieved lift above its rest height."""
+MIN_TIP_MM = 1.0
+"""Lowest fingertip height above the table (mm), as in the calibration's grasps."""
+TIP_ABOVE_SURFACE_MM = 1.0
+"""Fingertips stop this far above the highest surface under the open fingers (mm)."""
+GRIP_DEPTH_MAX_MM = 1000.0 * FINGER_LENGTH_M - 4.0
+"""Deepest the fingers reach below the object's top (mm): finger length less a margin to the gripper body."""
+APPROACH_CLEARANCE_MM = 10.0
+"""The fingertips arrive above the grasp at least this far above the object's top (mm)."""
+PROGRESS_MININTERVAL_S = 5.0
+
+
+# Configuration ---------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TrialConfig:
+    """The trial protocol. The input size (360 or 224) is the method adapter's business: every method
+    receives the 360x360 crop.
+
+    Attributes:
+        repetitions: trials per object (thesis: 5).
+        hold_s: the object must stay lifted this long (thesis: more than 3 s).
+        lift_mm: how far the arm lifts after closing (capped where the arm cannot reach that high).
+        seed: seeds the set-up, the calibration placements and every trial.
+        calibration_placements: automatic placements of the learned calibration (thesis: more than 40 suffice).
+        calibration_method: map fitted to them (:data:`graspsr_lib.robot.calibration.METHODS`).
+        workspace: the scene (camera, lens, arm).
+        record_frames: keep crops after closing, after lifting and after the hold (for an image strip).
+    """
+
+    repetitions: int = 5
+    hold_s: float = 3.0
+    lift_mm: float = 50.0
+    seed: int = 0
+    calibration_placements: int = 50
+    calibration_method: str = "lasso_affine"
+    workspace: WorkspaceConfig = WorkspaceConfig()
+    record_frames: bool = False
+
+    def __post_init__(self) -> None:
+        if self.repetitions < 1:
+            raise ValueError(f"TrialConfig: repetitions = {self.repetitions}; expected at least 1")
+        if not self.hold_s > 0:
+            raise ValueError(f"TrialConfig: hold_s = {self.hold_s}; expected > 0 seconds")
+        if not self.lift_mm > 0:
+            raise ValueError(f"TrialConfig: lift_mm = {self.lift_mm}; expected > 0 mm")
+        if self.calibration_placements < 3:
+            raise ValueError(f"TrialConfig: calibration_placements = {self.calibration_placements}; expected >= 3")
+        if self.calibration_method not in cal.METHODS:
+            raise ValueError(f"TrialConfig: calibration_method {self.calibration_method!r}; expected one of "
+                             f"{cal.METHODS}")
+
+    def setup_seed(self) -> int:
+        """Seed of the set-up's builds (table look, arm), shared by the calibration and every trial."""
+        return int(np.random.SeedSequence([self.seed, 1]).generate_state(1)[0])
+
+    def as_dict(self) -> dict:
+        """JSON-ready protocol record."""
+        return asdict(self)
+
+
+def check_object_name(name: str) -> str:
+    """``name`` if it is a novel object, else ``ValueError`` listing them."""
+    if name not in NOVEL_OBJECTS:
+        raise ValueError(f"object {name!r}: expected one of the novel objects {list(NOVEL_OBJECT_ORDER)}")
+    return name
+
+
+def trial_seed(seed: int, object_name: str, repetition: int) -> int:
+    """Seed of one trial: the same for every method, so methods meet the same object poses."""
+    index = NOVEL_OBJECT_ORDER.index(check_object_name(object_name))
+    return int(np.random.SeedSequence([seed, 2, index, repetition]).generate_state(1)[0])
+
+
+# Calibration -----------------------------------------------------------------------------------------
+
+def learn_calibration(workspace: RobotWorkspace, *, n_placements: int, seed: int, method: str = "lasso_affine",
+                      progress: bool = False) -> cal.VisionToRobotMap:
+    """The thesis's learned vision-to-robot map: ``n_placements`` automatic placements of the calibration
+    puck (:func:`~graspsr_lib.robot.calibration.collect_placements`, colour and depth only), the map
+    ``method`` fitted to those whose puck was found. The puck stays in ``workspace``: use a workspace
+    for calibrating only."""
+    placements = cal.collect_placements(workspace, n_placements, seed=seed, audit=False, progress=progress,
+                                        description="calibration")
+    found = placements[placements["found"]]
+    if len(found) < cal.MIN_SAMPLES[method] or len(found) < 3:
+        raise ValueError(f"learn_calibration: the puck was found in {len(found)} of {n_placements} placements; "
+                         f"expected at least 3 for {method!r}")
+    return cal.fit_map(method, *cal.pairs(found), seed=seed)
+
+
+def calibrate_setup(config: TrialConfig, *, progress: bool = False) -> cal.VisionToRobotMap:
+    """:func:`learn_calibration` on a build of ``config``'s set-up (closed afterwards)."""
+    workspace = build_workspace(config.setup_seed(), config.workspace)
+    try:
+        return learn_calibration(workspace, n_placements=config.calibration_placements, seed=config.seed,
+                                 method=config.calibration_method, progress=progress)
+    finally:
+        workspace.close()
+
+
+# What methods see ------------------------------------------------------------------------------------
+
+@runtime_checkable
+class GraspMethod(Protocol):
+    """A learned method: sees only the crop. ``rgb`` uint8 ``(360, 360, 3)``, ``depth`` float32 ``(360, 360)``
+    metres (0 = hole); returns :class:`~graspsr_lib.grasp.inference.Detections` in crop pixels, most
+    probable first (empty = no detection)."""
+
+    name: str
+
+    def detect(self, rgb: np.ndarray, depth: np.ndarray) -> Detections: ...
+
+
+@dataclass
+class TrialObservation:
+    """What a reference method sees: the crop, the mask of the graspable objects, and the scene.
+
+    Attributes:
+        rgb, depth: the crop, as a :class:`GraspMethod` gets it.
+        target_mask: bool ``(360, 360)``, pixels of the objects to pick (segmentation: simulator truth).
+        segmentation: int32 ``(360, 360)``, PyBullet body id per pixel (-1 background).
+        bodies: PyBullet ids of those objects.
+        workspace: the scene (for physics verification in a saved state).
+        calibration: the learned map the trial uses.
+        config: the protocol.
+        seed: the trial's seed.
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    target_mask: np.ndarray
+    segmentation: np.ndarray
+    bodies: tuple[int, ...]
+    workspace: RobotWorkspace
+    calibration: cal.VisionToRobotMap
+    config: TrialConfig
+    seed: int
+
+    def heights_mm(self) -> np.ndarray:
+        """:func:`heights_above_table_mm` of the crop's depth."""
+        return heights_above_table_mm(self.depth)
+
+
+@runtime_checkable
+class ReferenceMethod(Protocol):
+    """A reference row (floor, oracle): proposes grasps from a :class:`TrialObservation`."""
+
+    name: str
+
+    def propose(self, observation: TrialObservation) -> Detections: ...
+
+
+Method = GraspMethod | ReferenceMethod
+
+
+def detections_from_grasps(grasps: np.ndarray, probability: np.ndarray | None = None) -> Detections:
+    """:class:`Detections` of grasps ``(K, 5)`` ``[x, y, theta, w, h]`` (crop pixels), in the given order."""
+    g = np.asarray(grasps, dtype=np.float64).reshape(-1, 5)
+    z = np.linspace(1.0, 0.5, len(g)) if probability is None else np.asarray(probability, dtype=np.float64)
+    return Detections(grasp_to_corners(g), g, z)
+
+
+NO_DETECTION = detections_from_grasps(np.zeros((0, 5)))
+
+
+# Depth: heights above the table ------------------------------------------------------------------------
+
+def table_plane_depth(depth: np.ndarray, *, iterations: int = 4, inlier_mm: float = 3.0, step: int = 4) -> np.ndarray:
+    """Depth (m) of the table plane at every pixel ``(H, W)``, fitted to ``depth`` ``(H, W)`` (0 = hole).
+
+    A plane's inverse depth is affine in the pixel, ``1 / z = a u + b v + c``; fitted by least squares on
+    every ``step``-th pixel, then refitted ``iterations`` times on the pixels within ``inlier_mm`` of it
+    (the table dominates the workspace crop; objects and the parked arm drop out).
+    """
+    z = np.asarray(depth, dtype=np.float64)
+    if z.ndim != 2:
+        raise ValueError(f"table_plane_depth: depth of shape {z.shape}; expected (H, W)")
+    v, u = np.mgrid[0:z.shape[0]:step, 0:z.shape[1]:step]
+    sample = z[::step, ::step]
+    keep = sample > 0
+    if keep.sum() < 3:
+        raise ValueError("table_plane_depth: fewer than 3 valid depth pixels; expected a view of the table")
+    design = np.stack([u[keep], v[keep], np.ones(int(keep.sum()))], axis=1).astype(np.float64)
+    target = 1.0 / sample[keep]
+    chosen = np.ones(len(target), bool)
+    for _ in range(iterations + 1):
+        coefficients = np.linalg.lstsq(design[chosen], target[chosen], rcond=None)[0]
+        plane = 1.0 / (design @ coefficients)
+        chosen = np.abs(plane - 1.0 / target) < inlier_mm / 1000.0
+        if chosen.sum() < 3:
+            break
+    vv, uu = np.mgrid[0:z.shape[0], 0:z.shape[1]]
+    return 1.0 / (coefficients[0] * uu + coefficients[1] * vv + coefficients[2])
+
+
+def heights_above_table_mm(depth: np.ndarray) -> np.ndarray:
+    """Height (mm) above the fitted table plane per pixel, float32 ``(H, W)``; holes filled from their
+    neighbours, a 3x3 median against the sensor noise."""
+    z = np.asarray(depth, dtype=np.float64)
+    heights = 1000.0 * (table_plane_depth(z) - z)
+    holes = z <= 0
+    heights[holes] = 0.0
+    heights = heights.astype(np.float32)
+    if holes.any():
+        filled = cv2.dilate(heights, np.ones((3, 3), np.uint8))
+        heights = np.where(holes, filled, heights)
+    return cv2.medianBlur(heights, 3)
+
+
+# Planning --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class GraspPlan:
+    """A detected grasp made executable: robot pose and what the depth says about it (mm, deg).
+
+    ``x_mm, y_mm, z_mm, r_deg``: the TCP pose at the grasp (``r`` within the wrist's range);
+    ``tip_mm``: fingertip height above the table; ``top_mm``: highest surface between the open jaws;
+    ``under_mm``: highest surface under the open fingers; ``predicted_width_mm``: the detection's ``w``
+    through the map (reported only: the gripper opens fully); ``gap_mm``: the smaller free space between
+    an open jaw and the material it will squeeze (negative or NaN: none to squeeze).
+    """
+
+    x_mm: float
+    y_mm: float
+    z_mm: float
+    r_deg: float
+    tip_mm: float
+    top_mm: float
+    under_mm: float
+    predicted_width_mm: float
+    gap_mm: float
+
+
+def pixel_jacobian(calibration: cal.VisionToRobotMap, centre_px: np.ndarray) -> np.ndarray:
+    """``(2, 2)`` mm per pixel of the map at ``centre_px`` (central differences of one pixel)."""
+    c = np.asarray(centre_px, dtype=np.float64).reshape(2)
+    steps = np.array([[0.5, 0.0], [0.0, 0.5]])
+    forward = calibration(c + steps)
+    backward = calibration(c - steps)
+    return (forward - backward).T
+
+
+def jaw_profile_mm(heights: np.ndarray, calibration: cal.VisionToRobotMap, centre_px: np.ndarray, x_mm: float,
+                   y_mm: float, r_deg: float, reach_mm: float, band_mm: float,
+                   step_mm: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Surface height (mm) along the closing line of a robot grasp, the highest over a band ``band_mm`` wide.
+
+    Robot points along the closing direction ``(-sin r, cos r)`` within ``reach_mm`` of ``(x_mm, y_mm)``
+    go to crop pixels through the inverse of the map's local Jacobian at ``centre_px``. Returns
+    ``s`` ``(S,)`` (mm along the line) and ``profile`` ``(S,)`` (mm; 0 off the crop).
+    """
+    r = math.radians(r_deg)
+    closing = np.array([-math.sin(r), math.cos(r)])
+    plate = np.array([math.cos(r), math.sin(r)])
+    s = np.arange(-reach_mm, reach_mm + 1e-9, step_mm)
+    t = np.linspace(-band_mm / 2, band_mm / 2, max(2, int(round(band_mm / 2.0)) + 1))
+    offsets = s[:, None, None] * closing + t[None, :, None] * plate
+    inverse = np.linalg.inv(pixel_jacobian(calibration, centre_px))
+    base = np.asarray(calibration(np.asarray(centre_px, float).reshape(1, 2))[0])
+    target = np.array([x_mm, y_mm]) - base
+    pixels = np.asarray(centre_px, float) + (offsets + target) @ inverse.T
+    col, row = np.rint(pixels[..., 0]).astype(int), np.rint(pixels[..., 1]).astype(int)
+    inside = (row >= 0) & (row < heights.shape[0]) & (col >= 0) & (col < heights.shape[1])
+    values = np.zeros(row.shape, np.float64)
+    values[inside] = heights[row[inside], col[inside]]
+    return s, values.max(axis=1)
+
+
+def plan_grasp(grasp_px: np.ndarray, heights: np.ndarray, calibration: cal.VisionToRobotMap,
+               workspace: RobotWorkspace) -> GraspPlan:
+    """The executable form of a crop-pixel grasp ``[x, y, theta, w, h]`` (see the module docstring's
+    grasp-height rule); ``heights`` from :func:`heights_above_table_mm`."""
+    g = np.asarray(grasp_px, dtype=np.float64).reshape(5)
+    mapped = cal.map_grasps(calibration, g[None]).iloc[0]
+    x, y = float(mapped["x_mm"]), float(mapped["y_mm"])
+    r = yaw_within_wrist_range(x, y, float(mapped["r_deg"]), workspace.config.arm)
+    half_open = workspace.config.arm.gripper_max_open_mm / 2.0
+    finger = 1000.0 * FINGER_THICKNESS_M
+    s, profile = jaw_profile_mm(heights, calibration, g[:2], x, y, r, half_open + finger + 1.0,
+                                1000.0 * FINGER_WIDTH_M)
+    between = np.abs(s) < half_open
+    under_fingers = ~between
+    top = float(profile[between].max()) if between.any() else 0.0
+    under = float(profile[under_fingers].max())
+    tip = max(MIN_TIP_MM, under + TIP_ABOVE_SURFACE_MM, top - GRIP_DEPTH_MAX_MM)
+    material = between & (profile > tip + 1.0)
+    gap = float(half_open - np.abs(s[material]).max()) if material.any() else math.nan
+    z = workspace.table_z_mm + tip + 1000.0 * TCP_ABOVE_FINGERTIP_M
+    return GraspPlan(x, y, z, r, tip, top, under, float(mapped["w_mm"]), gap)
+
+
+# Executing -------------------------------------------------------------------------------------------
+
+def held_duration_s(rise_mm: Sequence[float], times_s: Sequence[float], threshold_mm: float) -> float:
+    """The hold rule: how long the object stayed lifted. ``rise_mm`` ``(K,)`` its height above rest at the
+    checks ``times_s`` ``(K,)`` (s since the hold began, increasing); the duration is the time of the last
+    check before the first one below ``threshold_mm`` (0 when the first is below), else the last time."""
+    rise, times = np.asarray(rise_mm, float), np.asarray(times_s, float)
+    if rise.shape != times.shape or rise.ndim != 1:
+        raise ValueError(f"held_duration_s: rise_mm {rise.shape} and times_s {times.shape}; expected equal (K,)")
+    below = np.flatnonzero(~(rise >= threshold_mm))
+    if not len(below):
+        return float(times[-1]) if len(times) else 0.0
+    return float(times[below[0] - 1]) if below[0] > 0 else 0.0
+
+
+def hold_failure(lifted: bool, held_s: float, hold_s: float) -> str:
+    """``""`` (success) when lifted and held for ``hold_s``; else ``missed`` (never lifted) or ``slipped``."""
+    if not lifted:
+        return "missed"
+    return "" if held_s >= hold_s - 1e-9 else "slipped"
+
+
+@dataclass
+class Execution:
+    """What happened to a grasp: ``failure`` (``""`` = success), the body lifted (-1: none), how long it was
+    held (s), the rise at the end of the lift (mm), and frames (uint8 crops) when recorded."""
+
+    failure: str
+    body: int
+    hold_time_s: float
+    lift_rise_mm: float
+    frames: list[np.ndarray] = field(default_factory=list)
+
+
+def _heights_mm(workspace: RobotWorkspace, bodies: Sequence[int]) -> np.ndarray:
+    z = [p.getBasePositionAndOrientation(b, physicsClientId=workspace.client)[0][2] for b in bodies]
+    return 1000.0 * np.asarray(z, dtype=np.float64)
+
+
+def execute_plan(workspace: RobotWorkspace, plan: GraspPlan, bodies: Sequence[int], *, hold_s: float, lift_mm: float,
+                 record_frames: bool = False) -> Execution:
+    """Execute ``plan`` with the arm's PTP interface: open fully, jump to the grasp (arriving from above the
+    object's top), close, lift ``lift_mm`` (capped at the arm's reach), hold ``hold_s`` checking every
+    :data:`HOLD_CHECK_S`. The body of ``bodies`` that rose most is the one judged. ``UnreachablePoseError``
+    propagates (nothing moves when the grasp pose itself is unreachable)."""
+    arm = workspace.arm
+    inverse_kinematics(plan.x_mm, plan.y_mm, plan.z_mm, plan.r_deg, arm.spec)
+    rest = _heights_mm(workspace, bodies)
+    frames: list[np.ndarray] = []
+    arm.gripper_open()
+    clearance = max(20.0, plan.top_mm - plan.tip_mm + APPROACH_CLEARANCE_MM)
+    arm.jump_to(plan.x_mm, plan.y_mm, plan.z_mm, plan.r_deg, clearance_mm=clearance)
+    arm.gripper_close()
+    if record_frames:
+        frames.append(workspace.capture_crop().rgb)
+    ceiling = max_height_mm(round(plan.x_mm, 1), round(plan.y_mm, 1), round(plan.r_deg, 1), arm.spec,
+                            z_from=-200.0, z_to=150.0) - 0.5
+    lift_z = max(plan.z_mm, min(plan.z_mm + lift_mm, ceiling))
+    arm.move_to(plan.x_mm, plan.y_mm, lift_z, plan.r_deg, mode="movl")
+    rise = _heights_mm(workspace, bodies) - rest
+    chosen = int(np.argmax(rise))
+    threshold = max(5.0, LIFTED_FRACTION * (lift_z - plan.z_mm))
+    lifted = bool(rise[chosen] >= threshold)
+    if record_frames:
+        frames.append(workspace.capture_crop().rgb)
+    n_checks = max(1, int(math.ceil(hold_s / HOLD_CHECK_S - 1e-9)))
+    times, trace = [], []
+    for k in range(1, n_checks + 1):
+        arm.step(HOLD_CHECK_S)
+        times.append(min(k * HOLD_CHECK_S, hold_s))
+        trace.append(float(_heights_mm(workspace, [bodies[chosen]])[0] - rest[chosen]))
+        if trace[-1] < threshold:
+            break
+    held = held_duration_s(trace, times, threshold) if lifted else 0.0
+    if record_frames:
+        frames.append(workspace.capture_crop().rgb)
+    failure = hold_failure(lifted, held, hold_s)
+    return Execution(failure, bodies[chosen] if lifted else -1, held, float(rise[chosen]), frames)
+
+
+def release_and_park(workspace: RobotWorkspace) -> None:
+    """Open the gripper and park the arm out of the camera's view."""
+    workspace.arm.gripper_open()
+    workspace.park()
+
+
+# Objects ---------------------------------------------------------------------------------------------
+
+def settle(workspace: RobotWorkspace, bodies: Sequence[int], *, max_s: float = 3.0) -> None:
+    """Step the physics until ``bodies`` are at rest (or ``max_s`` passed)."""
+    for k in range(int(max_s / HOLD_CHECK_S)):
+        workspace.arm.step(HOLD_CHECK_S)
+        if k < 3:
+            continue
+        speeds = [np.linalg.norm(np.concatenate(p.getBaseVelocity(b, physicsClientId=workspace.client)))
+                  for b in bodies]
+        if max(speeds) < 2e-3:
+            break
+
+
+def place_object(workspace: RobotWorkspace, name: str, rng: np.random.Generator, *,
+                 xy_mm: tuple[float, float] | None = None, yaw_deg: float | None = None) -> int:
+    """Drop novel object ``name`` lying on its base at a random reachable place of the workspace with a
+    random yaw (or at ``xy_mm`` / ``yaw_deg``), 3 mm above the table, and let it settle. Returns its body id."""
+    check_object_name(name)
+    table_z = workspace.table_z_mm
+    if xy_mm is None:
+        xy_mm = tuple(float(v) for v in sample_workspace_xy(rng, 1, table_z + 7.0, workspace.config.arm)[0])
+    yaw = float(rng.uniform(0.0, 360.0)) if yaw_deg is None else float(yaw_deg)
+    position = workspace.frame.to_world(np.array([[*xy_mm, table_z + 3.0]]))[0]
+    body = load_novel_object(workspace.client, name, position.tolist(),
+                             math.radians(yaw + workspace.config.robot_yaw_deg))
+    settle(workspace, [body])
+    return body
+
+
+def object_pose_mm(workspace: RobotWorkspace, body: int) -> tuple[float, float, float]:
+    """Robot-frame ``(x, y)`` mm of a body's origin and its yaw (deg), from the simulator (reporting only)."""
+    position, orientation = p.getBasePositionAndOrientation(body, physicsClientId=workspace.client)
+    xy = workspace.frame.from_world(np.asarray(position))[0]
+    yaw = math.degrees(p.getEulerFromQuaternion(orientation)[2]) - workspace.config.robot_yaw_deg
+    return float(xy[0]), float(xy[1]), yaw
+
+
+# One trial -------------------------------------------------------------------------------------------
+
+@dataclass
+class TrialResult:
+    """One trial. ``grasp_px`` ``[x, y, theta, w, h]`` in crop pixels (NaN when no detection); ``robot_pose``
+    ``(x, y, z, r)`` mm/deg used (NaN when none); ``crop_rgb`` the image the method saw; ``frames`` crops
+    after closing, lifting and holding when recorded."""
+
+    method: str
+    object: str
+    repetition: int
+    seed: int
+    success: bool
+    failure: str
+    grasp_px: tuple[float, float, float, float, float]
+    predicted_width_mm: float
+    robot_pose: tuple[float, float, float, float]
+    tip_mm: float
+    hold_time_s: float
+    lift_rise_mm: float
+    object_pose: tuple[float, float, float]
+    crop_rgb: np.ndarray
+    frames: list[np.ndarray] = field(default_factory=list)
+
+    def as_row(self) -> dict:
+        """The scalar fields, flattened for a DataFrame row (no images)."""
+        x, y, theta, w, h = self.grasp_px
+        rx, ry, rz, rr = self.robot_pose
+        ox, oy, oyaw = self.object_pose
+        return {"method": self.method, "object": self.object, "repetition": self.repetition, "seed": self.seed,
+                "success": self.success, "failure": self.failure, "grasp_x_px": x, "grasp_y_px": y,
+                "grasp_theta_rad": theta, "grasp_w_px": w, "grasp_h_px": h,
+                "predicted_width_mm": self.predicted_width_mm, "robot_x_mm": rx, "robot_y_mm": ry, "robot_z_mm": rz,
+                "robot_r_deg": rr, "tip_mm": self.tip_mm, "hold_time_s": self.hold_time_s,
+                "lift_rise_mm": self.lift_rise_mm, "object_x_mm": ox, "object_y_mm": oy, "object_yaw_deg": oyaw}
+
+
+def method_name(method: Method) -> str:
+    """``method.name``, checked to be a non-empty string."""
+    name = getattr(method, "name", None)
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"method {method!r}: expected a non-empty string attribute 'name'")
+    return name
+
+
+def propose(method: Method, observation: TrialObservation) -> Detections:
+    """The method's detections: a :class:`ReferenceMethod` gets the observation, a :class:`GraspMethod`
+    only the crop's colour and depth (copies)."""
+    if isinstance(method, ReferenceMethod):
+        return method.propose(observation)
+    if isinstance(method, GraspMethod):
+        return method.detect(observation.rgb.copy(), observation.depth.copy())
+    raise ValueError(f"method {method!r}: expected detect(rgb, depth) or propose(observation)")
+
+
+def attempt_grasp(workspace: RobotWorkspace, calibration: cal.VisionToRobotMap, method: Method,
+                  bodies: Sequence[int], *, config: TrialConfig,
+                  seed: int) -> tuple[TrialObservation, np.ndarray | None, GraspPlan | None, Execution]:
+    """Look, detect, plan and execute once; returns ``(observation, grasp_px or None, plan or None,
+    execution)`` where a missing detection or an unreachable pose is an :class:`Execution` with that failure."""
+    frame = workspace.capture_crop()
+    observation = TrialObservation(frame.rgb, frame.depth, np.isin(frame.segmentation, list(bodies)),
+                                   frame.segmentation, tuple(bodies),
+                                   workspace, calibration, config, seed)
+    detections = propose(method, observation)
+    if len(detections.grasps) == 0:
+        return observation, None, None, Execution("no detection", -1, 0.0, 0.0)
+    grasp = np.asarray(detections.grasps[0], dtype=np.float64)
+    plan = plan_grasp(grasp, observation.heights_mm(), calibration, workspace)
+    try:
+        execution = execute_plan(workspace, plan, bodies, hold_s=config.hold_s, lift_mm=config.lift_mm,
+                                 record_frames=config.record_frames)
+    except UnreachablePoseError:
+        execution = Execution("unreachable", -1, 0.0, 0.0)
+    return observation, grasp, plan, execution
+
+
+def run_trial(workspace: RobotWorkspace, calibration: cal.VisionToRobotMap, method: Method, object_name: str, *,
+              seed: int, config: TrialConfig = TrialConfig(), repetition: int = 0) -> TrialResult:
+    """One trial in ``workspace`` (arm parked, no other object): the arm's repeatability errors and the camera
+    noise are reseeded from ``seed``, ``object_name`` is dropped at the pose drawn from ``seed``, and one
+    grasp is attempted (see the module docstring). The workspace keeps the object afterwards."""
+    check_object_name(object_name)
+    name = method_name(method)
+    rng = np.random.default_rng(seed)
+    workspace.arm.rng = np.random.default_rng(int(rng.integers(2**63)))
+    workspace.rng = np.random.default_rng(int(rng.integers(2**63)))
+    body = place_object(workspace, object_name, rng)
+    pose = object_pose_mm(workspace, body)
+    observation, grasp, plan, execution = attempt_grasp(workspace, calibration, method, [body], config=config,
+                                                        seed=seed)
+    nan5 = (math.nan,) * 5
+    return TrialResult(
+        method=name, object=object_name, repetition=repetition, seed=seed, success=execution.failure == "",
+        failure=execution.failure, grasp_px=nan5 if grasp is None else tuple(float(v) for v in grasp),
+        predicted_width_mm=math.nan if plan is None else plan.predicted_width_mm,
+        robot_pose=(math.nan,) * 4 if plan is None else (plan.x_mm, plan.y_mm, plan.z_mm, plan.r_deg),
+        tip_mm=math.nan if plan is None else plan.tip_mm, hold_time_s=execution.hold_time_s,
+        lift_rise_mm=execution.lift_rise_mm, object_pose=pose, crop_rgb=observation.rgb, frames=execution.frames)
+
+
+def run_trials(methods: Sequence[Method], objects: Sequence[str] = NOVEL_OBJECT_ORDER,
+               config: TrialConfig = TrialConfig(), progress: bool = True, *,
+               calibration: cal.VisionToRobotMap | None = None,
+               keep_images: bool = False) -> pd.DataFrame:
+    """Every method on every object ``config.repetitions`` times; one row per trial
+    (:meth:`TrialResult.as_row`), methods in the given order, then objects, then repetitions.
+
+    The calibration is learned first (:func:`calibrate_setup`) unless given. Each trial runs in a fresh
+    build of the set-up, so the frame is the same for the same ``config`` whatever the order.
+    ``keep_images`` adds ``crop_rgb`` and ``frames`` columns (objects).
+    """
+    if not methods:
+        raise ValueError("run_trials: expected at least one method")
+    names = [method_name(m) for m in methods]
+    if len(set(names)) != len(names):
+        raise ValueError(f"run_trials: method names {names}; expected distinct names")
+    for name in objects:
+        check_object_name(name)
+    vision_map = calibration if calibration is not None else calibrate_setup(config, progress=progress)
+    rows = []
+    total = len(methods) * len(objects) * config.repetitions
+    with tqdm(total=total, desc="trials", unit="trial", mininterval=PROGRESS_MININTERVAL_S,
+              disable=not progress) as bar:
+        for method in methods:
+            for name in objects:
+                for repetition in range(config.repetitions):
+                    workspace = build_workspace(config.setup_seed(), config.workspace)
+                    try:
+                        result = run_trial(workspace, vision_map, method, name, config=config, repetition=repetition,
+                                           seed=trial_seed(config.seed, name, repetition))
+                    finally:
+                        workspace.close()
+                    row = result.as_row()
+                    if keep_images:
+                        row |= {"crop_rgb": result.crop_rgb, "frames": result.frames}
+                    rows.append(row)
+                    bar.update()
+    return pd.DataFrame(rows)
+
+
+# Tables ----------------------------------------------------------------------------------------------
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (fractions in [0, 1]); ``(nan, nan)`` when ``n = 0``."""
+    if n < 0 or not 0 <= successes <= max(n, 0):
+        raise ValueError(f"wilson_interval: successes = {successes}, n = {n}; expected 0 <= successes <= n")
+    if n == 0:
+        return math.nan, math.nan
+    phat = successes / n
+    denominator = 1.0 + z * z / n
+    centre = (phat + z * z / (2 * n)) / denominator
+    half = z * math.sqrt(phat * (1 - phat) / n + z * z / (4 * n * n)) / denominator
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def _check_trials(trials: pd.DataFrame, columns: Sequence[str]) -> None:
+    missing = [c for c in columns if c not in trials.columns]
+    if missing:
+        raise ValueError(f"trials table lacks columns {missing}; expected run_trials' rows")
+
+
+def success_table(trials: pd.DataFrame, z: float = 1.96) -> pd.DataFrame:
+    """Per method and object (and ``average`` over the method's trials): ``successes``, ``n``,
+    ``success_pct`` and the Wilson interval ``ci_low_pct``, ``ci_high_pct`` (``z`` = 1.96: 95%).
+    Objects in the order of Table 2.2; the average is over trials (equal repetitions: the thesis's mean)."""
+    _check_trials(trials, ["method", "object", "success"])
+    rows = []
+    order = [o for o in NOVEL_OBJECT_ORDER if o in set(trials["object"])]
+    order += [o for o in dict.fromkeys(trials["object"]) if o not in order]
+    for method, group in trials.groupby("method", sort=False):
+        parts = [(name, group[group["object"] == name]) for name in order] + [("average", group)]
+        for name, part in parts:
+            if not len(part):
+                continue
+            k, n = int(part["success"].sum()), len(part)
+            low, high = wilson_interval(k, n, z)
+            rows.append({"method": method, "object": name, "successes": k, "n": n, "success_pct": 100.0 * k / n,
+                         "ci_low_pct": 100.0 * low, "ci_high_pct": 100.0 * high})
+    return pd.DataFrame(rows)
+
+
+def success_matrix(table: pd.DataFrame) -> pd.DataFrame:
+    """Table 2.2's layout of a :func:`success_table`: objects (then ``average``) by methods, success %."""
+    wide = table.pivot(index="object", columns="method", values="success_pct")
+    objects = list(dict.fromkeys(table["object"]))
+    return wide.loc[objects, list(dict.fromkeys(table["method"]))]
+
+
+def failure_breakdown(trials: pd.DataFrame, *, by_object: bool = False) -> pd.DataFrame:
+    """Counts of successes and of each failure (:data:`FAILURES`) per method (and object when ``by_object``),
+    with ``n``."""
+    _check_trials(trials, ["method", "object", "failure"])
+    keys = ["method", "object"] if by_object else ["method"]
+    outcome = trials["failure"].replace("", "success")
+    counts = pd.crosstab([trials[k] for k in keys], outcome)
+    for column in ("success", *FAILURES):
+        if column not in counts.columns:
+            counts[column] = 0
+    counts = counts[["success", *FAILURES]]
+    counts["n"] = counts.sum(axis=1)
+    counts = counts.reset_index()
+    counts.columns.name = None
+    method_order = {m: i for i, m in enumerate(dict.fromkeys(trials["method"]))}
+    object_order = {o: i for i, o in enumerate(NOVEL_OBJECT_ORDER)}
+    sort = counts["method"].map(method_order)
+    if by_object:
+        counts = counts.assign(_m=sort, _o=counts["object"].map(object_order).fillna(len(object_order)))
+        return counts.sort_values(["_m", "_o"]).drop(columns=["_m", "_o"]).reset_index(drop=True)
+    return counts.assign(_m=sort).sort_values("_m").drop(columns="_m").reset_index(drop=True)
+
+
+# Reference rows --------------------------------------------------------------------------------------
+
+@dataclass
+class RandomMaskGrasp:
+    """The floor: a centre drawn uniformly on the objects' mask, a uniform angle, any width (10-80 px) and
+    plate length (10-30 px), from ``seed`` and the trial's seed. If it succeeds often, the scene forgives
+    too much."""
+
+    seed: int = 0
+    name: str = "random on mask"
+
+    def propose(self, observation: TrialObservation) -> Detections:
+        rows, cols = np.nonzero(observation.target_mask)
+        if not len(rows):
+            return NO_DETECTION
+        rng = np.random.default_rng([self.seed, observation.seed])
+        k = int(rng.integers(len(rows)))
+        grasp = [cols[k] + rng.uniform(-0.5, 0.5), rows[k] + rng.uniform(-0.5, 0.5), rng.uniform(0.0, math.pi),
+                 rng.uniform(10.0, 80.0), rng.uniform(10.0, 30.0)]
+        return detections_from_grasps(np.array([grasp]))
+
+
+@dataclass
+class SceneSnapshot:
+    """A saved state of a workspace: PyBullet's state plus the arm's and camera's Python state (targets,
+    commanded pose, random generators), so an execution can be undone exactly."""
+
+    state_id: int
+    arm_state: dict
+    camera_rng: np.random.Generator
+
+    @classmethod
+    def take(cls, workspace: RobotWorkspace) -> SceneSnapshot:
+        """Save ``workspace`` now."""
+        return cls(p.saveState(physicsClientId=workspace.client), copy.deepcopy(vars(workspace.arm)),
+                   copy.deepcopy(workspace.rng))
+
+    def restore(self, workspace: RobotWorkspace) -> None:
+        """Put ``workspace`` back to the saved state."""
+        p.restoreState(stateId=self.state_id, physicsClientId=workspace.client)
+        vars(workspace.arm).update(copy.deepcopy(self.arm_state))
+        workspace.rng = copy.deepcopy(self.camera_rng)
+
+    def discard(self, workspace: RobotWorkspace) -> None:
+        """Free the saved PyBullet state."""
+        p.removeState(self.state_id, physicsClientId=workspace.client)
+
+
+def geometric_candidates(observation: TrialObservation, *, n_centres: int = 40, n_angles: int = 12,
+                         plate_px: float = 12.0) -> tuple[np.ndarray, list[GraspPlan]]:
+    """Candidate grasps ``(K, 5)`` (crop pixels) and their plans, best first: centres spread over the
+    objects' mask, ``n_angles`` orientations each; kept where the depth shows material to squeeze between
+    the open jaws with free space on both sides, and the pose is reachable; ranked by the smaller free
+    space (clipped at 5 mm), then by the grip depth (clipped at 10 mm), widest margins first."""
+    rows, cols = np.nonzero(observation.target_mask)
+    if not len(rows):
+        return np.zeros((0, 5)), []
+    heights = observation.heights_mm()
+    ws = observation.workspace
+    pick = np.unique(np.linspace(0, len(rows) - 1, min(n_centres, len(rows))).astype(int))
+    scale = float(np.mean(np.abs(np.linalg.svd(pixel_jacobian(observation.calibration,
+                                                              np.array([cols[0], rows[0]], float)),
+                                               compute_uv=False))))
+    width_px = ws.config.arm.gripper_max_open_mm / scale
+    found: list[tuple[float, float, np.ndarray, GraspPlan]] = []
+    for k in pick:
+        for theta in np.arange(n_angles) * math.pi / n_angles:
+            grasp = np.array([cols[k], rows[k], theta, width_px, plate_px], float)
+            plan = plan_grasp(grasp, heights, observation.calibration, ws)
+            if not plan.gap_mm >= 1.0:
+                continue
+            try:
+                inverse_kinematics(plan.x_mm, plan.y_mm, plan.z_mm, plan.r_deg, ws.config.arm)
+            except UnreachablePoseError:
+                continue
+            found.append((min(plan.gap_mm, 5.0), min(plan.top_mm - plan.tip_mm, 10.0), grasp, plan))
+    found.sort(key=lambda item: (-item[0], -item[1]))
+    return np.array([f[2] for f in found]).reshape(-1, 5), [f[3] for f in found]
+
+
+@dataclass
+class OracleGrasp:
+    """The ceiling: :func:`geometric_candidates` executed one by one in a saved state of the scene with the
+    real gripper and the trial's hold rule (``max_verified`` at most, spread over the ranking); proposes the
+    first that succeeds (then the rest of the ranking), or the best-ranked when none did. ``verified``
+    records the executions each proposal spent."""
+
+    max_verified: int = 8
+    name: str = "oracle"
+    verified: list[int] = field(default_factory=list)
+
+    def propose(self, observation: TrialObservation) -> Detections:
+        grasps, plans = geometric_candidates(observation)
+        if not len(grasps):
+            return NO_DETECTION
+        ws, config = observation.workspace, observation.config
+        order = np.unique(np.linspace(0, len(grasps) - 1, min(self.max_verified, len(grasps))).astype(int))
+        snapshot = SceneSnapshot.take(ws)
+        chosen = 0
+        tried = 0
+        try:
+            for index in order:
+                tried += 1
+                execution = execute_plan(ws, plans[index], observation.bodies, hold_s=config.hold_s,
+                                         lift_mm=config.lift_mm)
+                snapshot.restore(ws)
+                if execution.failure == "":
+                    chosen = int(index)
+                    break
+        finally:
+            snapshot.restore(ws)
+            snapshot.discard(ws)
+        self.verified.append(tried)
+        ranking = np.r_[chosen, np.delete(np.arange(len(grasps)), chosen)]
+        return detections_from_grasps(grasps[ranking])
+
+
+def reference_methods(seed: int = 0) -> list[Method]:
+    """The floor and the ceiling rows."""
+    return [RandomMaskGrasp(seed), OracleGrasp()]
+
