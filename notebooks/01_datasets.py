@@ -59,10 +59,7 @@ sources_dir = Path(data_dir) if data_dir else None
 reference = Path(reference_dir) if reference_dir else None
 if dry_run:
     n_grasp_panels, n_sr_panels, rendered_dataset = 1, 1, "smoke"
-RENDERED_SIZES = {"smoke": RenderedDatasetParams.smoke, "default": RenderedDatasetParams.default,
-                  "paper": RenderedDatasetParams.paper}
-if rendered_dataset and rendered_dataset not in RENDERED_SIZES:
-    raise ValueError(f"rendered_dataset = {rendered_dataset!r}: expected one of {sorted(RENDERED_SIZES)} or empty")
+rendered_params = RenderedDatasetParams.named(rendered_dataset) if rendered_dataset else None
 rows = []
 
 # %% [markdown]
@@ -71,7 +68,7 @@ rows = []
 # %%
 source = cornell_source(sources_dir)
 if source.kind == "absent" and rendered_dataset:
-    rendered_root = build_rendered_dataset(RENDERED_SIZES[rendered_dataset]())
+    rendered_root = build_rendered_dataset(rendered_params)
     source = cornell_source(sources_dir, embedded_root=rendered_root)
 print(source.description)
 if source.root is not None:

@@ -48,7 +48,7 @@ val_fraction: float = 0.15  # share of the training folds (whole objects object-
 epochs: int = 8  # training epochs per fold
 batch_size: int = 8  # images per step
 learning_rate: float = 0.002  # Adam learning rate (cosine decay)
-width_darknet19: float = 0.25  # channel multiplier of Darknet-19 (1.0 = the thesis's network)
+width_darknet19: float = 0.25  # channel multiplier of Darknet-19 (1.0: the full network of the thesis)
 width_resnet50: float = 0.25  # channel multiplier of ResNet-50
 width_alexnet: float = 0.25  # channel multiplier of AlexNet
 bf16: bool = True  # bf16 autocast for training and evaluation (fast on CPUs with AMX)
@@ -57,6 +57,7 @@ transfer_epochs: int = 8  # epochs of the transfer models trained on the whole r
 real_cv_folds: int = 3  # object-wise folds of the cross-validation inside the real images (0: skip)
 latency_repeats: int = 10  # timed forward passes per row (warm, batch 1)
 threads: int = 2  # torch threads
+device: str = "auto"  # cpu, cuda, or auto (cuda when available)
 
 # %%
 import math
@@ -85,6 +86,9 @@ from graspsr_lib.robot.rendered_dataset import RenderedDatasetParams, build_rend
 run = open_run("03_cornell_grasp_detection", output_dir, profile)
 run.set_seed(seed)
 torch.set_num_threads(threads)
+if device not in ("auto", "cpu", "cuda"):
+    raise ValueError(f"device = {device!r}: expected 'auto', 'cpu' or 'cuda'")
+device = ("cuda" if torch.cuda.is_available() else "cpu") if device == "auto" else device
 if dry_run:
     rendered_dataset, k_folds, claim_folds, other_folds, image_folds = "smoke", 3, 1, 1, 1
     epochs, transfer_epochs, real_cv_folds, latency_repeats = 1, 1, 2, 1
@@ -112,6 +116,7 @@ protocol = {
     "pretrained": pretrained or "none: random initialisation (no ImageNet weights available)",
     "grid": "stride 32: 12x12 at 360, 7x7 at 224; 7 thesis anchors with the offset, one predictor without",
     "angle": "18 classes k*pi/18, nearest modulo pi (0 and pi one class)",
+    "device": device, "torch_threads": threads,
 }
 
 # %% [markdown]
@@ -155,7 +160,7 @@ for row in ex.THESIS_ROWS:
     plan_folds[(row.label(), "image")] = image_folds
 plan = ex.Plan(folds=plan_folds, width_mult=widths, config=config, k=k_folds, val_fraction=val_fraction,
                seed=seed, pretrained=pretrained or None)
-per_fold, models = ex.cross_validate(cornell, images, plan, cache_root)
+per_fold, models = ex.cross_validate(cornell, images, plan, cache_root, device=device)
 summary = ex.summarise(per_fold)
 per_fold
 
@@ -165,7 +170,7 @@ def _latency_and_size(row: ex.RowSpec) -> dict:
     timing = latency_ms(trained.model, (row.input_size, row.input_size), repeats=latency_repeats, warmup=2,
                         channels_last=True, bf16=bf16)
     full = build_detector(row.backbone, input_size=row.input_size, offset=row.offset, channels=row.channels)
-    return {"ms_per_image": timing["median_ms"], "mb_trained_fp32": weight_size_mb(trained.model),
+    return {"ms_per_image": timing["median_ms"], "timed_on": device, "mb_trained_fp32": weight_size_mb(trained.model),
             "mb_full_width_fp32": weight_size_mb(full)}
 
 
@@ -246,7 +251,7 @@ baseline_check
 # %%
 transfer = {row.label(): ex.transfer_detector(row, rendered, rendered_images, transfer_config, widths["darknet19"],
                                               cache_root, val_fraction=val_fraction, seed=seed,
-                                              pretrained=pretrained.get("darknet19"))
+                                              pretrained=pretrained.get("darknet19"), device=device)
             for row in (ex.OURS_360, ex.OURS_224)}
 transfer_rows = []
 if real is not None:
@@ -265,7 +270,7 @@ if real is not None:
         real_plan = ex.Plan(folds={(ex.OURS_360.label(), "object"): real_cv_folds}, width_mult=widths,
                             config=config, k=real_cv_folds, val_fraction=val_fraction, seed=seed,
                             pretrained=pretrained or None)
-        real_folds, _ = ex.cross_validate(real, dict(enumerate(real_images)), real_plan, cache_root)
+        real_folds, _ = ex.cross_validate(real, dict(enumerate(real_images)), real_plan, cache_root, device=device)
         for label, group in real_folds.groupby("row", sort=False):
             transfer_rows.append({"model": f"{label}, object-wise CV inside the real images", "tested_on":
                                   f"real, {len(group)} folds", "n_images": int(group["n_test"].sum()),
@@ -331,7 +336,7 @@ scene = load_images(clutter, [0], depth=False, progress=False)[0]
 sample = evaluation_samples([scene], 360)[0]
 model_360 = transfer[ex.OURS_360.label()].model
 with torch.no_grad():
-    decoded = model_360.eval().decode(model_360(torch.from_numpy(network_input(sample, "rgb"))[None]))
+    decoded = model_360.eval().decode(model_360(torch.from_numpy(network_input(sample, "rgb"))[None].to(device)))
 found = multigrasp(decoded, k=5)[0]
 fig_12 = multigrasp_figure(sample.rgb, found.corners, found.probability,
                            title=f"Ours(360) multigrasp, rendered clutter scene {scene.image_id}")

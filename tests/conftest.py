@@ -38,3 +38,18 @@ def thesis_path() -> Path:
     if not paths.THESIS_PATH.is_file():
         pytest.skip(f"thesis text absent at {paths.THESIS_PATH}")
     return paths.THESIS_PATH
+
+
+REAL_DATA_CHECK = paths.RESULTS_DIR / "ci" / "real_data_check.md"
+"""Written by the smoke-profile notebook test: the transfer and real-image cross-validation on the reference subset."""
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    REAL_DATA_CHECK.unlink(missing_ok=True)
+
+
+def pytest_terminal_summary(terminalreporter) -> None:  # noqa: ANN001 (pytest's reporter type is internal)
+    """Print the real-data check of this session in the test output."""
+    if REAL_DATA_CHECK.is_file():
+        terminalreporter.section("real-data check (reference Cornell subset, smoke scale)")
+        terminalreporter.write(REAL_DATA_CHECK.read_text())

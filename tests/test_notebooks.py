@@ -13,6 +13,7 @@ import pytest
 
 from graspsr_lib import paths
 from graspsr_lib.runner import notebooks as nbs
+from tests.conftest import REAL_DATA_CHECK
 
 NOTEBOOKS = nbs.discover()
 
@@ -53,6 +54,24 @@ def test_smoke_profile_runs_every_notebook(tmp_path: Path) -> None:
     done = _reproduce(tmp_path, "--profile", "smoke")
     assert done.returncode == 0, done.stdout + done.stderr
     _check_published(tmp_path / "smoke")
+    _report_real_data_check(tmp_path / "smoke" / "03_cornell_grasp_detection")
+
+
+def _report_real_data_check(folder: Path) -> None:
+    """Copy 03's transfer table (detectors trained on the rendered set, scored on the real reference subset, and
+    cross-validation inside it) to results/ci/ for the terminal summary; check its rows when the subset exists."""
+    table = folder / "transfer_to_real.md"
+    REAL_DATA_CHECK.parent.mkdir(parents=True, exist_ok=True)
+    if paths.reference_dir() is None or not (paths.reference_dir() / "cornell").is_dir():
+        REAL_DATA_CHECK.write_text("not run: no reference Cornell subset (../shared/data/cornell absent)\n")
+        return
+    assert table.is_file(), f"{table} missing although the reference Cornell subset is present"
+    REAL_DATA_CHECK.write_text(table.read_text())
+    frame = pd.read_csv(folder / "transfer_to_real.csv")
+    models = set(frame["model"])
+    assert {"Darknet-19 360 offset RGB trained on rendered", "Darknet-19 224 offset RGB trained on rendered",
+            "trivial baseline fitted on rendered"} <= models, models
+    assert frame.filter(["25", "30", "35", "40"]).apply(lambda c: c.between(0, 100)).all().all()
 
 
 @pytest.mark.notebooks

@@ -185,7 +185,7 @@ class Plan:
 
 
 def cross_validate(dataset: CornellDataset, images: dict[int, LoadedImage], plan: Plan, cache_root: Path, *,
-                   progress: bool = True) -> tuple[pd.DataFrame, dict[tuple[str, str, int], TrainedDetector]]:
+                   device: str = "cpu", progress: bool = True) -> tuple[pd.DataFrame, dict[tuple[str, str, int], TrainedDetector]]:
     """Train and score every fold of ``plan``; returns one row per (split, fold, row) plus the trivial
     baseline per (split, fold), and the trained models by ``(row label, split, fold)``."""
     rows, models = [], {}
@@ -204,7 +204,7 @@ def cross_validate(dataset: CornellDataset, images: dict[int, LoadedImage], plan
         pretrained = (plan.pretrained or {}).get(row.backbone)
         parts = splits[split][fold]
         trained = cached_detector(row.detector(width, pretrained), plan.config, dataset, parts.train, parts.val,
-                                  cache_root, images=images, progress=progress)
+                                  cache_root, images=images, device=device, progress=progress)
         test = evaluation_samples([images[int(i)] for i in parts.test], row.input_size)
         grasps = predict_top1(trained.model, test, row.channels, bf16=plan.config.bf16,
                               channels_last=plan.config.channels_last)
@@ -280,12 +280,12 @@ def whole_dataset_split(dataset: CornellDataset, *, val_fraction: float, seed: i
 
 def transfer_detector(row: RowSpec, dataset: CornellDataset, images: dict[int, LoadedImage], config: TrainConfig,
                       width_mult: float, cache_root: Path, *, val_fraction: float, seed: int,
-                      pretrained: str | None = None, progress: bool = True) -> TrainedDetector:
+                      pretrained: str | None = None, device: str = "cpu", progress: bool = True) -> TrainedDetector:
     """``row`` trained on the whole ``dataset`` (see :func:`whole_dataset_split`), cached by hash: the
     models of the transfer experiment, which the robot trials reuse."""
     parts = whole_dataset_split(dataset, val_fraction=val_fraction, seed=seed)
     return cached_detector(row.detector(width_mult, pretrained), config, dataset, parts.train, parts.val,
-                           cache_root, images=images, progress=progress)
+                           cache_root, images=images, device=device, progress=progress)
 
 
 def table_2_1(ours: pd.DataFrame, thesis: pd.DataFrame, *, keys: Sequence[str], value_columns: Sequence[str]) -> pd.DataFrame:

@@ -188,18 +188,20 @@ def _as_batch(inputs: np.ndarray, channels_last: bool) -> torch.Tensor:
 
 def predict_top1(model: GraspDetector, samples: Sequence[CroppedSample], channels: str, *,
                  bf16: bool = False, channels_last: bool = True, batch_size: int = 16) -> np.ndarray:
-    """Top-1 grasps ``(N, 5)`` ``[x, y, theta, w, h]`` in crop pixels (eval mode, no gradient)."""
+    """Top-1 grasps ``(N, 5)`` ``[x, y, theta, w, h]`` in crop pixels (eval mode, no gradient, on the model's
+    device)."""
     model.eval()
+    device = next(model.parameters()).device
     out = []
     with torch.no_grad():
         for start in range(0, len(samples), batch_size):
             chunk = samples[start : start + batch_size]
-            x = _as_batch(np.stack([network_input(s, channels) for s in chunk]), channels_last)
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            x = _as_batch(np.stack([network_input(s, channels) for s in chunk]), channels_last).to(device)
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
                 raw = model(x)
             decoded = model.decode(raw.float())
             best = decoded.probability.argmax(dim=1)
-            out.append(decoded.grasps[torch.arange(len(best)), best].double().numpy())
+            out.append(decoded.grasps[torch.arange(len(best), device=device), best].double().cpu().numpy())
     return np.concatenate(out) if out else np.zeros((0, 5))
 
 
@@ -236,15 +238,17 @@ def _epoch(model: GraspDetector, optimizer: torch.optim.Optimizer, images: Seque
         if sample.scorable:
             samples.append(sample)
     model.train()
+    device = next(model.parameters()).device
     totals = {"loss": 0.0, "steps": 0, "images": len(samples), "skipped": len(order) - len(samples)}
     bar = tqdm(range(0, len(samples), config.batch_size), desc=f"epoch {epoch + 1}/{config.epochs}",
                disable=not progress, leave=False, mininterval=2.0)
     for start in bar:
         chunk = samples[start : start + config.batch_size]
-        x = _as_batch(np.stack([network_input(s, spec.channels) for s in chunk]), config.channels_last)
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.bf16):
+        x = _as_batch(np.stack([network_input(s, spec.channels) for s in chunk]), config.channels_last).to(device)
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):
             raw = model(x)
-        targets = model.encode_targets([s.positives for s in chunk], raw.shape[-2:], assignment=config.loss.assignment)
+        targets = model.encode_targets([s.positives for s in chunk], raw.shape[-2:],
+                                       assignment=config.loss.assignment).to(device)
         terms = grasp_loss(raw.float(), targets, config.loss)
         optimizer.zero_grad(set_to_none=True)
         terms.total.backward()
@@ -256,17 +260,19 @@ def _epoch(model: GraspDetector, optimizer: torch.optim.Optimizer, images: Seque
 
 
 def train_detector(spec: DetectorSpec, train: Sequence[LoadedImage], val: Sequence[LoadedImage],
-                   config: TrainConfig, run_dir: Path, *, progress: bool = True) -> TrainedDetector:
+                   config: TrainConfig, run_dir: Path, *, device: str = "cpu", progress: bool = True) -> TrainedDetector:
     """Train (or resume) a detector in ``run_dir``; returns the model at the best validation epoch.
 
     ``run_dir`` holds :data:`CHECKPOINT_NAME` after every epoch; when present at the start, training
     resumes from it (its spec and config must match). With no validation images the last epoch is kept.
+    The model is trained, and returned, on ``device`` (``"cpu"``, ``"cuda"``); bit-exact resumption is
+    promised on CPU only.
     """
     if not train:
         raise ValueError("train: expected at least one training image")
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    model = spec.build(config.seed)
+    model = spec.build(config.seed).to(device)
     if config.channels_last:
         model = model.to(memory_format=torch.channels_last)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
@@ -307,7 +313,7 @@ def train_detector(spec: DetectorSpec, train: Sequence[LoadedImage], val: Sequen
     model.eval()
     record = {**identity, "best_epoch": best["epoch"], "best_val_score": best["score"],
               "n_train": len(train), "n_val": len(val), "train_seconds": elapsed,
-              "pretrained": model.pretrained is not None or spec.pretrained is not None}
+              "pretrained": model.pretrained is not None or spec.pretrained is not None, "device": device}
     return TrainedDetector(model=model, history=pd.DataFrame(history), record=record)
 
 
@@ -346,7 +352,8 @@ def run_key(spec: DetectorSpec, config: TrainConfig, train_signature: str, val_s
 
 def cached_detector(spec: DetectorSpec, config: TrainConfig, dataset: CornellDataset,
                     train_indices: Sequence[int], val_indices: Sequence[int], cache_root: Path, *,
-                    images: dict[int, LoadedImage] | None = None, progress: bool = True) -> TrainedDetector:
+                    images: dict[int, LoadedImage] | None = None, device: str = "cpu",
+                    progress: bool = True) -> TrainedDetector:
     """Train once and cache under ``cache_root/<key>``; later calls with the same spec, config and data load it.
 
     ``images`` (position -> loaded image) avoids re-reading images shared by several runs. An unfinished
@@ -357,7 +364,7 @@ def cached_detector(spec: DetectorSpec, config: TrainConfig, dataset: CornellDat
     if (final / MODEL_NAME).is_file():
         record = json.loads((final / RECORD_NAME).read_text())
         loaded = load_checkpoint(final / MODEL_NAME)
-        return TrainedDetector(model=loaded.model.eval(), history=pd.DataFrame(record["history"]),
+        return TrainedDetector(model=loaded.model.to(device).eval(), history=pd.DataFrame(record["history"]),
                                record={**record["record"], "from_cache": True, "key": key})
     partial = Path(cache_root) / f"{key}.partial"
 
@@ -366,7 +373,8 @@ def cached_detector(spec: DetectorSpec, config: TrainConfig, dataset: CornellDat
             return load_images(dataset, indices, depth=spec.channels == "rgd", progress=progress)
         return [images[int(i)] for i in indices]
 
-    result = train_detector(spec, take(train_indices), take(val_indices), config, partial, progress=progress)
+    result = train_detector(spec, take(train_indices), take(val_indices), config, partial, device=device,
+                            progress=progress)
     record = {**result.record, "key": key, "from_cache": False}
     save_checkpoint(result.model, partial / MODEL_NAME, extra={"record": record})
     atomic_write_text(partial / RECORD_NAME, json.dumps({"record": record,

@@ -12,6 +12,22 @@ notebooks:
     n_orderings: 10
     mlp_sample_counts: [10, 20, 40, 70, 100]
     mlp_orderings: 3
+  03_cornell_grasp_detection:
+    rendered_dataset: default
+    k_folds: 5
+    claim_folds: 3
+    other_folds: 1
+    image_folds: 1
+    epochs: 8
+    transfer_epochs: 8
+    batch_size: 8
+    learning_rate: 0.002
+    width_darknet19: 0.25
+    width_resnet50: 0.25
+    width_alexnet: 0.25
+    bf16: true
+    real_cv_folds: 3
+    latency_repeats: 10
   04_div2k_sr:
     threads: 1
   05_ntire2018_tracks:

@@ -12,6 +12,23 @@ notebooks:
     n_orderings: 20
     mlp_sample_counts: [10, 20, 30, 40, 50, 60, 70, 80, 90, 100]
     mlp_orderings: 5
+  03_cornell_grasp_detection:
+    rendered_dataset: paper
+    k_folds: 5
+    claim_folds: 5
+    other_folds: 5
+    image_folds: 5
+    epochs: 500
+    transfer_epochs: 500
+    batch_size: 16
+    learning_rate: 0.001
+    width_darknet19: 1.0
+    width_resnet50: 1.0
+    width_alexnet: 1.0
+    bf16: false
+    real_cv_folds: 3
+    latency_repeats: 50
+    device: auto
   04_div2k_sr:
     n_eval_images: 10
     sr_blocks: 32

@@ -12,6 +12,20 @@ notebooks:
     n_orderings: 2
     mlp_sample_counts: [12]
     mlp_orderings: 1
+  03_cornell_grasp_detection:
+    rendered_dataset: smoke
+    k_folds: 3
+    claim_folds: 2
+    other_folds: 1
+    image_folds: 1
+    epochs: 1
+    transfer_epochs: 1
+    batch_size: 4
+    width_darknet19: 0.125
+    width_resnet50: 0.125
+    width_alexnet: 0.125
+    real_cv_folds: 2
+    latency_repeats: 2
   04_div2k_sr:
     n_train_images: 3
     n_eval_images: 2
