@@ -23,10 +23,11 @@ import torch
 import torch.nn as nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
-from graspsr_lib.grasp.crop import CropWindow
+from graspsr_lib.grasp.crop import CropWindow, crop_sample
 from graspsr_lib.grasp.detector import GraspDetector
 from graspsr_lib.grasp.encoding import Decoded
 from graspsr_lib.grasp.rectangles import angle_difference, corners_to_grasp, grasp_to_corners, jaccard
+from graspsr_lib.grasp.training import network_input
 
 
 def predict(model: GraspDetector, images: torch.Tensor) -> Decoded:
@@ -220,3 +221,30 @@ def latency_ms(
         "device": str(device),
         "torch_threads": torch.get_num_threads(),
     }
+
+
+class CropDetector:
+    """A trained detector as a grasp method on a square crop (the robot trials' 360x360 workspace crop).
+
+    The crop is resized to the detector's input size (224 for "Ours 224", as in the thesis) with area
+    interpolation; detections come back in the crop's pixels, most probable first (top-``k`` after NMS).
+    """
+
+    def __init__(self, model: GraspDetector, name: str, *, k: int = 5) -> None:
+        self.model = model.eval()
+        self.name = name
+        self.k = k
+
+    def detect(self, rgb: np.ndarray, depth: np.ndarray, k: int | None = None) -> Detections:
+        """``rgb`` uint8 ``(S, S, 3)`` and ``depth`` float32 ``(S, S)`` metres of a square crop."""
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.shape[0] != rgb.shape[1]:
+            raise ValueError(f"rgb of shape {rgb.shape}; expected a square crop (S, S, 3)")
+        if depth.shape != rgb.shape[:2]:
+            raise ValueError(f"depth of shape {depth.shape}; expected {rgb.shape[:2]}, the crop's (S, S)")
+        window = CropWindow(0, 0, size=rgb.shape[0], output_size=self.model.config.input_size[0])
+        sample = crop_sample(rgb, depth, np.zeros((0, 4, 2)), np.zeros((0, 4, 2)), window)
+        device = next(self.model.parameters()).device
+        x = torch.from_numpy(network_input(sample, self.model.config.channels))[None].to(device)
+        with torch.no_grad():
+            decoded = self.model.decode(self.model(x))
+        return multigrasp(decoded, k=self.k if k is None else k, window=window)[0]

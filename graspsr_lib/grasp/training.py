@@ -67,15 +67,14 @@ class LoadedImage(NamedTuple):
 def load_images(dataset: CornellDataset, indices: Sequence[int] | None = None, *, depth: bool = True,
                 progress: bool = True) -> list[LoadedImage]:
     """Read the images at ``indices`` (all by default) into memory; depth is read only when ``depth``
-    (else zeros), since the RGB rows need none."""
+    (else zeros), since the RGB rows need none. Invalid depth (NaN, 0) is kept: the RG-D input maps it to 0
+    (:func:`~graspsr_lib.grasp.crop.rgd_input`)."""
     chosen = range(len(dataset)) if indices is None else [int(i) for i in indices]
     out = []
     for i in tqdm(chosen, desc="reading images", disable=not progress, mininterval=2.0):
         sample: CornellSample = dataset[i]
         rgb = sample.load_rgb()
         d = sample.load_depth() if depth else np.zeros(rgb.shape[:2], np.float32)
-        if depth and not np.isfinite(d).all():
-            d = np.where(np.isfinite(d), d, 0.0).astype(np.float32)
         out.append(LoadedImage(sample.image_id, sample.object_id, rgb, d, sample.positives, sample.negatives))
     return out
 

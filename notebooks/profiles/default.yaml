@@ -32,3 +32,16 @@ notebooks:
     threads: 1
   05_ntire2018_tracks:
     threads: 1
+  06_robot_trials:
+    rendered_dataset: default
+    transfer_epochs: 8
+    batch_size: 8
+    learning_rate: 0.002
+    width_darknet19: 0.25
+    bf16: true
+    repetitions: 5
+    calibration_placements: 50
+    lenz_epochs: 30
+    multigrasp_epochs: 20
+    clutter_heaps: 2
+    clutter_objects: 4

@@ -56,3 +56,14 @@ notebooks:
     iterations: 20
     fine_tune_iterations: 5
     threads: 1
+  06_robot_trials:
+    rendered_dataset: smoke
+    transfer_epochs: 1
+    batch_size: 4
+    width_darknet19: 0.125
+    repetitions: 1
+    calibration_placements: 12
+    lenz_epochs: 1
+    multigrasp_epochs: 1
+    clutter_heaps: 1
+    clutter_objects: 2
