@@ -14,16 +14,16 @@ notebooks:
     mlp_orderings: 3
   03_cornell_grasp_detection:
     rendered_dataset: default
-    k_folds: 5
+    k_folds: 3
     claim_folds: 3
     other_folds: 1
     image_folds: 1
-    epochs: 8
-    transfer_epochs: 8
+    epochs: 5
+    transfer_epochs: 6
     batch_size: 8
     learning_rate: 0.002
     width_darknet19: 0.25
-    width_resnet50: 0.25
+    width_resnet50: 0.125
     width_alexnet: 0.25
     bf16: true
     real_cv_folds: 3
@@ -34,7 +34,7 @@ notebooks:
     threads: 1
   06_robot_trials:
     rendered_dataset: default
-    transfer_epochs: 8
+    transfer_epochs: 6
     batch_size: 8
     learning_rate: 0.002
     width_darknet19: 0.25
