@@ -40,20 +40,20 @@ reference_dir: str = ""  # folder of real reference subsets (set by the runner; 
 dry_run: bool = False  # one epoch, one fold, the smoke dataset (set by the runner)
 seed: int = 0  # seed of folds, initialisation and augmentation
 rendered_dataset: str = "default"  # size of the rendered dataset: smoke, default or paper
-k_folds: int = 5  # folds of each cross-validation split (the thesis: 5)
+k_folds: int = 3  # folds of each cross-validation split (the thesis: 5)
 claim_folds: int = 3  # object-wise folds run for the five rows the claims rest on
 other_folds: int = 1  # object-wise folds run for the other three rows
 image_folds: int = 1  # image-wise folds run for every row
 val_fraction: float = 0.15  # share of the training folds (whole objects object-wise) kept for model selection
-epochs: int = 8  # training epochs per fold
+epochs: int = 5  # training epochs per fold
 batch_size: int = 8  # images per step
 learning_rate: float = 0.002  # Adam learning rate (cosine decay)
 width_darknet19: float = 0.25  # channel multiplier of Darknet-19 (1.0: the full network of the thesis)
-width_resnet50: float = 0.25  # channel multiplier of ResNet-50
+width_resnet50: float = 0.125  # channel multiplier of ResNet-50
 width_alexnet: float = 0.25  # channel multiplier of AlexNet
 bf16: bool = True  # bf16 autocast for training and evaluation (fast on CPUs with AMX)
 pretrained_dir: str = ""  # folder with local ImageNet weights (torchvision .pth, darknet19.weights); empty: none
-transfer_epochs: int = 8  # epochs of the transfer models trained on the whole rendered dataset
+transfer_epochs: int = 6  # epochs of the transfer models trained on the whole rendered dataset
 real_cv_folds: int = 3  # object-wise folds of the cross-validation inside the real images (0: skip)
 latency_repeats: int = 10  # timed forward passes per row (warm, batch 1)
 threads: int = 2  # torch threads
@@ -353,9 +353,17 @@ run.write_figure(fig_12, "fig_1_2_multigrasp", caption=(
 # %%
 weights_path = run.output_dir / "ours360.pt"
 size_mb = weight_size_mb(model_360)
+record_360 = transfer[ex.OURS_360.label()].record
 if size_mb < 20:
-    save_checkpoint(model_360, weights_path, extra={"record": transfer[ex.OURS_360.label()].record})
-    print(f"wrote {paths.display_path(weights_path)} ({size_mb:.1f} MB)")
+    save_checkpoint(model_360, weights_path, extra={"record": record_360})
+    run.write_table(pd.DataFrame([{"file": weights_path.name, "detector": model_360.config.describe(),
+                                   "weight_mb_fp32": size_mb, "trained_on": "whole rendered dataset",
+                                   "best_epoch": record_360["best_epoch"], "pretrained": record_360["pretrained"],
+                                   "model_key": record_360["key"]}]), "ours360_weights", caption=(
+        "The Ours(360) checkpoint beside this table, used by `graspsr detect` and the robot trials"),
+        protocol={**protocol, "training": transfer_config.as_dict()}, sources=["rendered"] if source.kind == "real"
+        else ["cornell"])
 else:
-    print(f"Ours(360) weights are {size_mb:.1f} MB: not written (over 20 MB)")
+    run.record_not_run("ours360_weights", kind="table", caption="The Ours(360) checkpoint",
+                       reason=f"weights are {size_mb:.1f} MB, over the 20 MB committed-file limit")
 run.finish()

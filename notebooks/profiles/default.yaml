@@ -41,7 +41,7 @@ notebooks:
     bf16: true
     repetitions: 5
     calibration_placements: 50
-    lenz_epochs: 30
-    multigrasp_epochs: 20
-    clutter_heaps: 2
+    lenz_epochs: 8
+    multigrasp_epochs: 6
+    clutter_heaps: 1
     clutter_objects: 4
