@@ -77,13 +77,15 @@ def read_depth(path: Path, shape: tuple[int, int]) -> np.ndarray:
 
 def detection_window(shape: tuple[int, int], input_size: int) -> CropWindow:
     """The centred 360 window resized to ``input_size``; the whole image (square crop of its short side)
-    when a side is under 360. ``ValueError`` when a side is under the 32-pixel stride."""
+    when a side is under 360, resized by the same factor ``input_size / 360`` so that objects keep the scale
+    the detector was trained at. ``ValueError`` when a side is under the 32-pixel stride."""
     height, width = shape
     if min(height, width) < STRIDE_PX:
         raise ValueError(f"image of {width}x{height} pixels; expected at least {STRIDE_PX} pixels per side "
                          "(the detector's stride)")
     size = min(CROP_SIZE_PX, height, width)
-    return evaluation_crop(shape, size=size, output_size=input_size if size == CROP_SIZE_PX else size)
+    scaled = input_size if size == CROP_SIZE_PX else max(STRIDE_PX, round(size * input_size / CROP_SIZE_PX))
+    return evaluation_crop(shape, size=size, output_size=scaled)
 
 
 def detect_image(model: GraspDetector, rgb: np.ndarray, depth: np.ndarray | None, *, k: int = 5) -> Detections:
