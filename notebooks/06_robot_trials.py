@@ -41,7 +41,7 @@ repetitions: int = 5  # trials per object and method (the thesis: 5)
 hold_s: float = 3.0  # the object must stay lifted this long, seconds
 calibration_placements: int = 50  # automatic placements of the calibration (as in 02)
 rendered_dataset: str = "default"  # rendered dataset the detectors are trained on (as in 03)
-transfer_epochs: int = 6  # epochs of Ours(224) and Ours(360) (must match 03 to reuse its models)
+transfer_epochs: int = 5  # epochs of Ours(224) and Ours(360) (must match 03 to reuse its models)
 batch_size: int = 8  # as in 03
 learning_rate: float = 0.002  # as in 03
 width_darknet19: float = 0.25  # as in 03
@@ -167,9 +167,15 @@ tr.success_matrix(table)
 failures = tr.failure_breakdown(trials)
 run.write_table(failures, "failure_breakdown", caption="Failures per method: no detection, unreachable, missed, "
                 "slipped (counts over all trials)", thesis_ref="Section 2.4.2", protocol=protocol)
-floor = table[(table["method"] == tr.RandomMaskGrasp(seed).name) & (table["object"] == "average")]["success_pct"]
-print(f"random-on-mask floor: {float(floor.iloc[0]):.0f}%" + (
-    " -- high: the scene is forgiving, read the methods' rates against it" if float(floor.iloc[0]) >= 33 else ""))
+averages = table[table["object"] == "average"].set_index("method")["success_pct"]
+floor, ceiling = float(averages[references[0].name]), float(averages[references[1].name])
+frame = pd.DataFrame([{"floor_random_on_mask_pct": floor, "ceiling_oracle_pct": ceiling,
+                       "lowest_thesis_method_pct": float(thesis_22[thesis_22["object"] == "average"]["success_pct"].min()),
+                       "verdict": ("forgiving: the random floor reaches the thesis's weakest method" if floor >= 33.0
+                                   else "not forgiving: the random floor stays below the thesis's weakest method (33%)")}])
+run.write_table(frame, "physics_frame", caption=(
+    "How forgiving the simulated physics is: the random-grasp floor and the physics-verified oracle ceiling "
+    "(average success %), against the thesis's weakest method"), thesis_ref="Table 2.2", protocol=protocol)
 failures
 
 # %% [markdown]

@@ -18,8 +18,8 @@ notebooks:
     claim_folds: 3
     other_folds: 1
     image_folds: 1
-    epochs: 5
-    transfer_epochs: 6
+    epochs: 4
+    transfer_epochs: 5
     batch_size: 8
     learning_rate: 0.002
     width_darknet19: 0.25
@@ -34,7 +34,7 @@ notebooks:
     threads: 1
   06_robot_trials:
     rendered_dataset: default
-    transfer_epochs: 6
+    transfer_epochs: 5
     batch_size: 8
     learning_rate: 0.002
     width_darknet19: 0.25
