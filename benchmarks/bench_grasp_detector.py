@@ -12,8 +12,9 @@ and ``torch.profiler`` lists the operators that dominate in eager fp32 and in th
 Darknet-19 at widths 0.5 and 0.25 (the CPU profiles' territory) is timed in the inference-copy mode.
 Target: Darknet-19 at full width at most 40 ms per frame on 2 cores.
 
-The accuracy change from bf16 needs a trained detector and at least 500 evaluation images; it is left to
-the training notebook and recorded here as not run. The machine may be shared: the load average before and
+The accuracy change from bf16 needs a trained detector and at least 500 evaluation images: it is measured by
+``benchmarks/bench_grasp_bf16_accuracy.py`` (results/benchmarks/grasp_bf16_accuracy.json) and recorded here as
+not run. The machine may be shared: the load average before and
 after is recorded, and process CPU time per frame (all threads) is reported beside wall time.
 
 Writes ``results/benchmarks/grasp_detector.json``.
