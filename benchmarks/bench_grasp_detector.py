@@ -231,10 +231,9 @@ def main() -> None:
             "exceeds the cores)",
         },
         "bf16_accuracy_change": {
-            "status": "not run",
-            "reason": "needs a trained detector evaluated on at least 500 images in fp32 and in bf16 (autocast, or the "
-            "folded bf16 inference copy); the training / Cornell notebook session measures it (target: at most "
-            "0.5 points at Jaccard 25%)",
+            "status": "measured elsewhere",
+            "reason": "needs a trained detector evaluated on at least 500 images in fp32 and in bf16: see "
+            "results/benchmarks/grasp_bf16_accuracy.json (benchmarks/bench_grasp_bf16_accuracy.py)",
         },
         "load_average_1min_before_after": [load_before[0], load_after[0]],
         "wall_s": time.perf_counter() - started,
