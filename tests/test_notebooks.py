@@ -43,6 +43,9 @@ def _check_published(profile_dir: Path) -> None:
         manifest = json.loads((folder / "manifest.json").read_text())
         assert manifest["outputs"], f"{spec.name} wrote no outputs"
         for output in manifest["outputs"]:
+            if output.get("not_run"):
+                assert not output["files"] and output["not_run"].strip(), f"{spec.name}: {output['name']}"
+                continue
             assert (folder / f"{output['name']}.provenance.json").is_file()
             for name in output["files"]:
                 assert (folder / name).stat().st_size > 0, f"{folder / name} empty"
