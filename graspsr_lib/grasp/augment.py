@@ -27,7 +27,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from graspsr_lib.grasp.crop import CROP_SIZE_PX, CroppedSample, CropWindow, evaluation_crop
+from graspsr_lib.grasp.crop import CROP_SIZE_PX, CroppedSample, CropWindow, evaluation_crop, keep_centred_inside
 
 
 @dataclass(frozen=True)
@@ -148,11 +148,8 @@ def transform_rectangles(corners: np.ndarray, transform: CropTransform) -> tuple
     Returns the kept ``(M, 4, 2)`` output-crop rectangles (corner order kept, so ``p0 -> p1`` is still the
     opening edge) and ``N - M``.
     """
-    corners = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
-    mapped = transform.to_crop(corners)
-    centres = mapped.mean(axis=1)
-    inside = ((centres >= 0) & (centres < transform.output_size)).all(axis=1)
-    return mapped[inside], int((~inside).sum())
+    return keep_centred_inside(transform.to_crop(np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)),
+                               transform.output_size)
 
 
 def augmented_sample(

@@ -19,7 +19,8 @@ import cv2
 import numpy as np
 import torch
 
-from graspsr_lib.grasp.cornell import CornellDataset, CornellSample
+from graspsr_lib.grasp.backbones import sha256_file
+from graspsr_lib.grasp.cornell import CornellDataset, CornellSample, sample_files
 from graspsr_lib.grasp.crop import CroppedSample, CropWindow, crop_rectangles, crop_sample, evaluation_crop, training_crop
 from graspsr_lib.grasp.inference import Detections
 from graspsr_lib.grasp.metric import THESIS_JACCARD_THRESHOLDS, rectangle_metric_at_thresholds
@@ -161,27 +162,6 @@ def load_checkpoint(path: Path, kind: str, config: dict[str, Any] | None) -> dic
     return data
 
 
-def _sha256_of(path: Path | None) -> str:
-    if path is None or not Path(path).is_file():
-        return "absent"
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
-def sample_files(sample: CornellSample) -> list[Path | None]:
-    """The files a sample is read from: image, depth (tiff or point cloud), ``cpos`` and ``cneg``."""
-    stem = f"pcd{sample.image_id:04d}"
-    return [
-        sample.rgb_path,
-        sample.depth_path or sample.pcd_path,
-        sample.folder / f"{stem}cpos.txt",
-        sample.folder / f"{stem}cneg.txt",
-    ]
-
-
 def training_key(kind: str, config: dict[str, Any], dataset: CornellDataset, indices: Sequence[int]) -> str:
     """sha256 of the kind, ``config``, the image ids used and the sha256 of each of their files."""
     digest = hashlib.sha256()
@@ -190,7 +170,7 @@ def training_key(kind: str, config: dict[str, Any], dataset: CornellDataset, ind
         sample = dataset[int(index)]
         digest.update(f"{sample.image_id}:".encode())
         for path in sample_files(sample):
-            digest.update(_sha256_of(path).encode())
+            digest.update(f"{path.name}={sha256_file(path)};".encode())
     return digest.hexdigest()
 
 

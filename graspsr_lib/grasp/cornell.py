@@ -265,6 +265,14 @@ class CornellSample:
         return depth
 
 
+def sample_files(sample: CornellSample) -> list[Path]:
+    """The files one sample is read from: the RGB image, the depth (``d.tiff`` and/or point cloud) and the
+    ``cpos`` / ``cneg`` rectangle files that exist."""
+    stem = sample.folder / f"pcd{sample.image_id:04d}"
+    files = [sample.rgb_path, *(p for p in (sample.depth_path, sample.pcd_path) if p is not None)]
+    return files + [p for p in (Path(f"{stem}cpos.txt"), Path(f"{stem}cneg.txt")) if p.is_file()]
+
+
 class CornellDataset(Sequence[CornellSample]):
     """The Cornell images under one root, sorted by image id.
 

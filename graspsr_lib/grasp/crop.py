@@ -145,10 +145,15 @@ def crop_rectangles(corners: np.ndarray, window: CropWindow) -> tuple[np.ndarray
     Returns:
         the kept rectangles ``(M, 4, 2)`` in crop pixels, and ``N - M``, the number dropped.
     """
-    corners = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
-    mapped = window.to_crop(corners)
+    return keep_centred_inside(window.to_crop(np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)),
+                               window.output_size)
+
+
+def keep_centred_inside(mapped: np.ndarray, size: int) -> tuple[np.ndarray, int]:
+    """Of ``(N, 4, 2)`` rectangles in crop pixels, those whose centre lies in the ``size`` x ``size`` crop,
+    and the number dropped."""
     centres = mapped.mean(axis=1)
-    inside = ((centres >= 0) & (centres < window.output_size)).all(axis=1)
+    inside = ((centres >= 0) & (centres < size)).all(axis=1)
     return mapped[inside], int((~inside).sum())
 
 

@@ -24,14 +24,12 @@ from typing import Any
 import cv2
 import numpy as np
 import tifffile
-import torch
 
 from graspsr_lib import paths
-from graspsr_lib.grasp.crop import CROP_SIZE_PX, CropWindow, crop_sample, evaluation_crop
+from graspsr_lib.grasp.crop import CROP_SIZE_PX, CropWindow, evaluation_crop
 from graspsr_lib.grasp.detector import GraspDetector, load_checkpoint
 from graspsr_lib.grasp.encoding import STRIDE_PX
-from graspsr_lib.grasp.inference import Detections, multigrasp
-from graspsr_lib.grasp.training import network_input
+from graspsr_lib.grasp.inference import Detections, detect_in_window
 from graspsr_lib.report.atomic import atomic_write_bytes, atomic_write_text
 
 TRAINING_NOTEBOOK = "03_cornell_grasp_detection"
@@ -93,13 +91,8 @@ def detect_image(model: GraspDetector, rgb: np.ndarray, depth: np.ndarray | None
     if model.config.channels == "rgd" and depth is None:
         raise ValueError("this checkpoint is an RG-D detector: pass the DEPTH file as well")
     window = detection_window(rgb.shape[:2], model.config.input_size[0])
-    sample = crop_sample(rgb, depth if depth is not None else np.zeros(rgb.shape[:2], np.float32),
-                         np.zeros((0, 4, 2)), np.zeros((0, 4, 2)), window)
-    x = torch.from_numpy(network_input(sample, model.config.channels))[None]
-    model.eval()
-    with torch.no_grad():
-        decoded = model.decode(model(x))
-    return multigrasp(decoded, k=k, window=window)[0]
+    return detect_in_window(model, rgb, depth if depth is not None else np.zeros(rgb.shape[:2], np.float32), window,
+                            k=k)
 
 
 def detections_json(detections: Detections, *, image: Path, checkpoint: Path, model: GraspDetector) -> dict[str, Any]:

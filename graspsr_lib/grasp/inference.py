@@ -223,6 +223,19 @@ def latency_ms(
     }
 
 
+def detect_in_window(model: GraspDetector, rgb: np.ndarray, depth: np.ndarray, window: CropWindow, *,
+                     k: int = 5) -> Detections:
+    """The ``k`` most probable grasps (after NMS) of ``model`` on the ``window`` of an image ``(H, W, 3)`` with
+    its depth ``(H, W)``, in the image's pixels (eval mode, no gradient, on the model's device)."""
+    sample = crop_sample(rgb, depth, np.zeros((0, 4, 2)), np.zeros((0, 4, 2)), window)
+    device = next(model.parameters()).device
+    x = torch.from_numpy(network_input(sample, model.config.channels))[None].to(device)
+    model.eval()
+    with torch.no_grad():
+        decoded = model.decode(model(x))
+    return multigrasp(decoded, k=k, window=window)[0]
+
+
 class CropDetector:
     """A trained detector as a grasp method on a square crop (the robot trials' 360x360 workspace crop).
 
@@ -242,9 +255,4 @@ class CropDetector:
         if depth.shape != rgb.shape[:2]:
             raise ValueError(f"depth of shape {depth.shape}; expected {rgb.shape[:2]}, the crop's (S, S)")
         window = CropWindow(0, 0, size=rgb.shape[0], output_size=self.model.config.input_size[0])
-        sample = crop_sample(rgb, depth, np.zeros((0, 4, 2)), np.zeros((0, 4, 2)), window)
-        device = next(self.model.parameters()).device
-        x = torch.from_numpy(network_input(sample, self.model.config.channels))[None].to(device)
-        with torch.no_grad():
-            decoded = self.model.decode(self.model(x))
-        return multigrasp(decoded, k=self.k if k is None else k, window=window)[0]
+        return detect_in_window(self.model, rgb, depth, window, k=self.k if k is None else k)

@@ -9,7 +9,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from graspsr_lib.grasp.cornell import CORNELL_LAYOUT, OBJECT_MAP_NAME, CornellDataset, cornell_statistics, find_cornell_root
+from graspsr_lib.grasp.cornell import (CORNELL_LAYOUT, OBJECT_MAP_NAME, CornellDataset, cornell_statistics,
+                                       find_cornell_root, sample_files)
 from graspsr_lib.paths import display_path
 
 SourceKind = Literal["real", "embedded", "absent"]
@@ -50,10 +51,7 @@ def dataset_files(dataset: CornellDataset) -> list[Path]:
     """Every file the dataset reads (images, depth or point clouds, rectangle files, object map)."""
     files: set[Path] = set()
     for sample in dataset:
-        files.add(sample.rgb_path)
-        files.update(p for p in (sample.depth_path, sample.pcd_path) if p is not None)
-        stem = sample.folder / f"pcd{sample.image_id:04d}"
-        files.update(p for p in (Path(f"{stem}cpos.txt"), Path(f"{stem}cneg.txt")) if p.is_file())
+        files.update(sample_files(sample))
     object_map = dataset.root / OBJECT_MAP_NAME
     if object_map.is_file():
         files.add(object_map)

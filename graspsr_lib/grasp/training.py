@@ -35,7 +35,7 @@ import torch
 from tqdm.auto import tqdm
 
 from graspsr_lib.grasp.augment import AugmentConfig, augmented_sample, random_transform
-from graspsr_lib.grasp.cornell import CornellDataset, CornellSample
+from graspsr_lib.grasp.cornell import CornellDataset, CornellSample, sample_files
 from graspsr_lib.grasp.crop import CROP_SIZE_PX, CroppedSample, crop_sample, evaluation_crop, rgd_input
 from graspsr_lib.grasp.detector import (
     GraspDetector,
@@ -322,13 +322,6 @@ def _save_state(path: Path, identity: dict[str, Any], model: GraspDetector, opti
     torch.save({"identity": identity, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
                 "history": history, "best": best, "epoch": epoch, "elapsed_s": elapsed}, partial)
     partial.replace(path)
-
-
-def sample_files(sample: CornellSample) -> list[Path]:
-    """The files one Cornell sample is read from (RGB, depth or point cloud, rectangle files)."""
-    stem = sample.folder / f"pcd{sample.image_id:04d}"
-    files = [sample.rgb_path, *(p for p in (sample.depth_path, sample.pcd_path) if p is not None)]
-    return files + [p for p in (Path(f"{stem}cpos.txt"), Path(f"{stem}cneg.txt")) if p.is_file()]
 
 
 def data_signature(dataset: CornellDataset, indices: Sequence[int]) -> str:
