@@ -39,8 +39,8 @@ from graspsr_lib import paths
 from graspsr_lib.grasp.backbones import BACKBONES, space_to_depth
 from graspsr_lib.grasp.detector import GraspDetector, build_detector, weight_size_mb
 from graspsr_lib.grasp.inference import inference_copy, latency_ms
-from graspsr_lib.report.atomic import atomic_write_text
-from graspsr_lib.report.provenance import machine, package_versions
+from graspsr_lib.common.atomic import atomic_write_text
+from graspsr_lib.common.provenance import machine, package_versions
 
 OUTPUT = paths.RESULTS_DIR / "benchmarks" / "grasp_detector.json"
 INPUT_SIZE = (360, 360)

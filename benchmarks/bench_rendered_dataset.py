@@ -19,8 +19,8 @@ import numpy as np
 
 from graspsr_lib import paths
 from graspsr_lib.grasp.cornell import load_cornell
-from graspsr_lib.report.atomic import atomic_write_text
-from graspsr_lib.report.provenance import machine
+from graspsr_lib.common.atomic import atomic_write_text
+from graspsr_lib.common.provenance import machine
 from graspsr_lib.robot import label_quality, rendered_dataset
 
 BUDGET_S = {"smoke": 120.0, "default": 900.0}

@@ -29,8 +29,8 @@ import torch
 from torch import Tensor, nn
 
 from graspsr_lib import paths
-from graspsr_lib.report import provenance
-from graspsr_lib.report.atomic import atomic_write_text
+from graspsr_lib.common import provenance
+from graspsr_lib.common.atomic import atomic_write_text
 from graspsr_lib.sr.ensemble import self_ensemble
 from graspsr_lib.sr.networks import count_parameters, edsr, edsr_pp
 

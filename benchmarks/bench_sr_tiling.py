@@ -26,7 +26,7 @@ from datetime import datetime, timezone
 from typing import Any
 
 from graspsr_lib import paths
-from graspsr_lib.report import provenance
+from graspsr_lib.common import provenance
 from graspsr_lib.report.benchmarks import write_benchmark
 
 SCRIPT = paths.REPO_ROOT / "benchmarks" / "bench_sr_tiling.py"

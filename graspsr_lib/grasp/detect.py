@@ -30,7 +30,7 @@ from graspsr_lib.grasp.crop import CROP_SIZE_PX, CropWindow, evaluation_crop
 from graspsr_lib.grasp.detector import GraspDetector, load_checkpoint
 from graspsr_lib.grasp.encoding import STRIDE_PX
 from graspsr_lib.grasp.inference import Detections, detect_in_window
-from graspsr_lib.report.atomic import atomic_write_bytes, atomic_write_text
+from graspsr_lib.common.atomic import atomic_write_bytes, atomic_write_text
 
 TRAINING_NOTEBOOK = "03_cornell_grasp_detection"
 DEFAULT_CHECKPOINT_NAME = "ours360.pt"

@@ -38,7 +38,7 @@ from graspsr_lib.grasp.encoding import (
     encode_targets,
     grid_shape,
 )
-from graspsr_lib.report.atomic import atomic_write_bytes
+from graspsr_lib.common.atomic import atomic_write_bytes
 
 Channels = Literal["rgb", "rgd"]
 CHANNEL_LAYOUTS: tuple[str, ...] = ("rgb", "rgd")

@@ -10,7 +10,7 @@ from matplotlib.figure import Figure
 
 from graspsr_lib.grasp.cornell import CornellSample
 from graspsr_lib.grasp.draw import draw_grasps
-from graspsr_lib.report.figures import new_figure
+from graspsr_lib.common.figures import new_figure
 
 POSITIVE_COLOR = "tab:green"
 NEGATIVE_COLOR = "tab:red"

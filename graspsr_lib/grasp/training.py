@@ -45,7 +45,7 @@ from graspsr_lib.grasp.detector import (
 )
 from graspsr_lib.grasp.loss import LossConfig, grasp_loss
 from graspsr_lib.grasp.metric import THESIS_JACCARD_THRESHOLDS, rectangle_metric_at_thresholds
-from graspsr_lib.report.atomic import atomic_write_text
+from graspsr_lib.common.atomic import atomic_write_text
 
 CHECKPOINT_NAME = "last.pt"
 MODEL_NAME = "model.pt"

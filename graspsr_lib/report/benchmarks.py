@@ -6,8 +6,8 @@ from pathlib import Path
 from typing import Any
 
 from graspsr_lib import paths
-from graspsr_lib.report.atomic import atomic_write_text
-from graspsr_lib.report.provenance import git_state, machine, package_versions
+from graspsr_lib.common.atomic import atomic_write_text
+from graspsr_lib.common.provenance import git_state, machine, package_versions
 
 
 def write_benchmark(name: str, record: dict[str, Any]) -> Path:

@@ -7,7 +7,7 @@ from typing import Any
 
 import mistune
 
-from graspsr_lib.report.atomic import atomic_write_text
+from graspsr_lib.common.atomic import atomic_write_text
 from graspsr_lib.report.run import MANIFEST_FILE
 
 #: Tables and figures in the order the thesis presents them.

@@ -26,9 +26,9 @@ from matplotlib.figure import Figure
 
 from graspsr_lib import paths
 from graspsr_lib.paths import display_path
-from graspsr_lib.report import provenance
-from graspsr_lib.report.atomic import atomic_write_bytes, atomic_write_text
-from graspsr_lib.report.figures import FIGURE_FORMATS, render_figure
+from graspsr_lib.common import provenance
+from graspsr_lib.common.atomic import atomic_write_bytes, atomic_write_text
+from graspsr_lib.common.figures import FIGURE_FORMATS, render_figure
 from graspsr_lib.report.tables import to_csv_text, to_latex_text, to_markdown_text
 
 RUN_FILE = "_run.json"

@@ -49,7 +49,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 from tqdm import tqdm
 
-from graspsr_lib.report.figures import new_figure
+from graspsr_lib.common.figures import new_figure
 from graspsr_lib.robot.arm import ISO9283_RP_PER_SIGMA_3D, MAGICIAN, yaw_within_wrist_range
 from graspsr_lib.robot.camera import RGBD
 from graspsr_lib.robot.workspace import (CROP_SIZE_PX, WORKSPACE_X_MM, WORKSPACE_Y_MM, RobotWorkspace, WorkspaceConfig,

@@ -10,7 +10,7 @@ from matplotlib.figure import Figure
 
 from graspsr_lib.grasp.draw import draw_grasps
 from graspsr_lib.grasp.rectangles import grasp_to_corners
-from graspsr_lib.report.figures import new_figure
+from graspsr_lib.common.figures import new_figure
 from graspsr_lib.robot import calibration as cal
 from graspsr_lib.robot import trials as tr
 from graspsr_lib.robot.workspace import build_workspace

@@ -23,9 +23,9 @@ import papermill
 from papermill.exceptions import PapermillExecutionError
 
 from graspsr_lib import paths
-from graspsr_lib.report.atomic import atomic_write_text, recover_folder, replace_folder
+from graspsr_lib.common.atomic import atomic_write_text, recover_folder, replace_folder
 from graspsr_lib.paths import display_path
-from graspsr_lib.report.provenance import git_state, machine, package_versions
+from graspsr_lib.common.provenance import git_state, machine, package_versions
 from graspsr_lib.report.run import MANIFEST_FILE, RUN_FILE
 from graspsr_lib.runner.notebooks import NotebookError, NotebookSpec
 from graspsr_lib.runner.profiles import Profile, resolve_parameters

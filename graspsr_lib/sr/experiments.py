@@ -32,7 +32,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from graspsr_lib.report.compare import beside_thesis
-from graspsr_lib.report.figures import new_figure
+from graspsr_lib.common.figures import new_figure
 from graspsr_lib.report.thesis_numbers import thesis_table
 from graspsr_lib.sr.datasets import benchmark_pairs, div2k_pairs, find_div2k_root, read_image
 from graspsr_lib.sr.embedded import EMBEDDED_PHOTOS, embedded_names, embedded_split

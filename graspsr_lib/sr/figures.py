@@ -6,7 +6,7 @@ from collections.abc import Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from graspsr_lib.report.figures import new_figure
+from graspsr_lib.common.figures import new_figure
 from graspsr_lib.sr.protocol import bicubic_downscale, modcrop
 
 

@@ -46,8 +46,8 @@ from torch import nn
 from tqdm import tqdm
 
 from graspsr_lib import paths
-from graspsr_lib.report import provenance
-from graspsr_lib.report.atomic import atomic_write_text, replace_folder
+from graspsr_lib.common import provenance
+from graspsr_lib.common.atomic import atomic_write_text, replace_folder
 from graspsr_lib.sr.networks import NETWORKS, build_network, count_parameters
 from graspsr_lib.sr.patches import DEFAULT_PATCH, ImagePair, PatchSampler, pairs_fingerprint
 

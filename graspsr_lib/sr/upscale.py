@@ -25,7 +25,7 @@ import torch
 from PIL import Image
 
 from graspsr_lib import paths
-from graspsr_lib.report.atomic import atomic_write_text
+from graspsr_lib.common.atomic import atomic_write_text
 from graspsr_lib.sr.datasets import read_image
 from graspsr_lib.sr.embsr import Chain, run_chain
 from graspsr_lib.sr.training import MODULE_FILE, load_module

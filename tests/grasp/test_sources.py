@@ -9,7 +9,7 @@ import pytest
 from graspsr_lib.grasp.cornell import load_cornell
 from graspsr_lib.grasp.figures import cornell_examples_figure
 from graspsr_lib.grasp.sources import cornell_source, dataset_files, statistics_row
-from graspsr_lib.report.figures import render_figure
+from graspsr_lib.common.figures import render_figure
 
 
 def test_real_cornell_under_data_dir_is_the_source(cornell_reference: Path, tmp_path: Path) -> None:

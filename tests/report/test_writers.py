@@ -9,10 +9,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from graspsr_lib.report import provenance
-from graspsr_lib.report.atomic import recover_folder, replace_folder
+from graspsr_lib.common import provenance
+from graspsr_lib.common.atomic import recover_folder, replace_folder
 from graspsr_lib.report.build import collect_outputs, write_report
-from graspsr_lib.report.figures import new_figure, render_figure
+from graspsr_lib.common.figures import new_figure, render_figure
 from graspsr_lib.report.run import Run
 from graspsr_lib.report.tables import to_csv_text, to_latex_text, to_markdown_text
 
