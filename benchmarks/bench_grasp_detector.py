@@ -2,14 +2,17 @@
 
 For AlexNet, Darknet-19 and ResNet-50 (random weights: speed does not depend on them) at width 1.0,
 offset with 7 anchors and 18 angle classes, the warm time per frame of the forward pass, decoding and
-top-1 selection (:func:`graspsr_lib.grasp.inference.latency_ms`) in five modes: fp32, fp32
+top-1 selection (:func:`graspsr_lib.grasp.inference.latency_ms`) in six modes: fp32, fp32
 channels-last, bf16 autocast, bf16 autocast channels-last, and the inference copy
-(:func:`graspsr_lib.grasp.inference.inference_copy`: batch norm folded, bf16 weights, channels-last).
+(:func:`graspsr_lib.grasp.inference.inference_copy`: batch norm folded, channels-last) in fp32 and in bf16
+weights.
 FLOPs per frame are counted with ``torch.utils.flop_counter.FlopCounterMode`` (2 per multiply-add;
 convolutions only, decoding is not counted) and give the achieved GFLOP/s. For Darknet-19 the fastest
 mode's time is split into trunk, detection layers (neck, passthrough, fuse), output layer and decoding,
 and ``torch.profiler`` lists the operators that dominate in eager fp32 and in the fastest mode.
-Darknet-19 at widths 0.5 and 0.25 (the CPU profiles' territory) is timed in the inference-copy mode.
+Darknet-19 at widths 0.5 and 0.25 (the CPU profiles' territory) is timed in the inference-copy mode of
+the precision this CPU should use (``--precision auto``: bf16 only with native bf16, see
+:func:`graspsr_lib.common.cpu.default_precision`; emulated bf16 on AVX-512 is several times slower).
 Target: Darknet-19 at full width at most 40 ms per frame on 2 cores.
 
 The accuracy change from bf16 needs a trained detector and at least 500 evaluation images: it is measured by
@@ -18,7 +21,8 @@ not run. The machine may be shared: the load average before and
 after is recorded, and process CPU time per frame (all threads) is reported beside wall time.
 
 Writes ``results/benchmarks/grasp_detector.json``.
-Run: ``.venv/bin/python benchmarks/bench_grasp_detector.py [--threads 2] [--repeats 5] [--warmup 1]``.
+Run: ``.venv/bin/python benchmarks/bench_grasp_detector.py [--threads 2] [--repeats 5] [--warmup 1]
+[--precision auto|bf16|fp32]``.
 """
 from __future__ import annotations
 
@@ -40,6 +44,7 @@ from graspsr_lib.grasp.backbones import BACKBONES, space_to_depth
 from graspsr_lib.grasp.detector import GraspDetector, build_detector, weight_size_mb
 from graspsr_lib.grasp.inference import inference_copy, latency_ms
 from graspsr_lib.common.atomic import atomic_write_text
+from graspsr_lib.common.cpu import cpu_capabilities, default_precision
 from graspsr_lib.common.provenance import machine, package_versions
 
 OUTPUT = paths.RESULTS_DIR / "benchmarks" / "grasp_detector.json"
@@ -47,13 +52,14 @@ INPUT_SIZE = (360, 360)
 TARGET_MS = 40.0
 TARGET_BACKBONE = "darknet19"
 NARROWER_WIDTHS = (0.5, 0.25)
-"""Darknet-19 widths also timed (CPU profiles), in :data:`NARROWER_MODE` only."""
-NARROWER_MODE = "folded_bf16_weights_channels_last"
+"""Darknet-19 widths also timed (CPU profiles), in the mode :data:`NARROWER_MODES` gives the precision."""
+NARROWER_MODES: dict[str, str] = {"bf16": "folded_bf16_weights_channels_last", "fp32": "folded_fp32_channels_last"}
 MODES: dict[str, dict[str, bool]] = {
     "fp32": {"channels_last": False, "bf16": False, "folded": False},
     "fp32_channels_last": {"channels_last": True, "bf16": False, "folded": False},
     "bf16_autocast": {"channels_last": False, "bf16": True, "folded": False},
     "bf16_autocast_channels_last": {"channels_last": True, "bf16": True, "folded": False},
+    "folded_fp32_channels_last": {"channels_last": True, "bf16": False, "folded": True},
     "folded_bf16_weights_channels_last": {"channels_last": True, "bf16": True, "folded": True},
 }
 
@@ -147,11 +153,15 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--warmup", type=int, default=1)
+    parser.add_argument("--precision", choices=("auto", "bf16", "fp32"), default="auto",
+                        help="precision of the narrower widths' mode (auto: bf16 only on CPUs with native bf16)")
     args = parser.parse_args()
     if args.threads < 1 or args.repeats < 1 or args.warmup < 0:
         parser.error("--threads and --repeats must be at least 1, --warmup at least 0")
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
+    precision = default_precision() if args.precision == "auto" else args.precision
+    narrower_mode = NARROWER_MODES[precision]
     load_before = os.getloadavg()
     started = time.perf_counter()
     backbones: dict[str, Any] = {}
@@ -188,14 +198,14 @@ def main() -> None:
     for width in NARROWER_WIDTHS:
         model = build_detector(TARGET_BACKBONE, input_size=INPUT_SIZE, width_mult=width).eval()
         flops = count_flops(model)["total"]
-        timing = latency_ms(model, INPUT_SIZE, repeats=args.repeats, warmup=args.warmup, **MODES[NARROWER_MODE])
+        timing = latency_ms(model, INPUT_SIZE, repeats=args.repeats, warmup=args.warmup, **MODES[narrower_mode])
         narrower[str(width)] = {
             "flops_per_frame": flops,
             "weight_size_mb": weight_size_mb(model),
             **timing,
             "gflop_per_s": flops / (timing["median_ms"] * 1e6),
         }
-        print(f"{TARGET_BACKBONE} width {width} {NARROWER_MODE}: {timing['median_ms']:.1f} ms "
+        print(f"{TARGET_BACKBONE} width {width} {narrower_mode}: {timing['median_ms']:.1f} ms "
               f"(CPU {timing['cpu_ms_median']:.1f})", flush=True)
     load_after = os.getloadavg()
     target = backbones[TARGET_BACKBONE]
@@ -213,7 +223,10 @@ def main() -> None:
         "flops_note": "torch.utils.flop_counter.FlopCounterMode on the fp32 forward pass: 2 FLOPs per multiply-add of "
         "convolutions; decoding (sigmoid/exp/softmax) and pooling are not counted",
         "backbones": backbones,
-        "darknet19_narrower_widths": {"mode": NARROWER_MODE, "widths": narrower},
+        "darknet19_narrower_widths": {"mode": narrower_mode, "precision": precision,
+                                      "precision_chosen_by": "--precision" if args.precision != "auto"
+                                      else "graspsr_lib.common.cpu.default_precision (native bf16 or not)",
+                                      "widths": narrower},
         "target": {
             "backbone": TARGET_BACKBONE,
             "max_ms_per_frame": TARGET_MS,
@@ -239,6 +252,7 @@ def main() -> None:
         "wall_s": time.perf_counter() - started,
         "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "cpu_capabilities": cpu_capabilities().as_record(),
         "packages": package_versions(("torch", "torchvision", "numpy")),
         "machine": machine(),
     }

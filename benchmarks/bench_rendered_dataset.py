@@ -4,6 +4,8 @@ Writes ``results/benchmarks/rendered_dataset.json`` (one entry per profile, othe
 and time per image, the labelling time per view in one worker, counts and exclusions, the label-quality
 figures of :func:`graspsr_lib.robot.label_quality.label_quality` on a random sample of images (perturbation
 seeds never used in labelling), and the opening-width distribution beside the real Cornell subset's.
+The dataset is named by its cache key (kind, short digest, full digest; :func:`rendered_dataset.dataset_key`),
+never by a path outside the repository.
 The labeller was tuned on pools drawn with seeds 1 and 3, not on the profiles' seed 0.
 Run: ``.venv/bin/python benchmarks/bench_rendered_dataset.py [--profile smoke|default|paper] [--workers 2]
 [--quality-images 100] [--force]``.
@@ -36,6 +38,7 @@ def main() -> None:
     args = parser.parse_args()
 
     params = getattr(rendered_dataset.RenderedDatasetParams, args.profile)()
+    key = rendered_dataset.dataset_key(params)
     cached = rendered_dataset.is_built(params) and not args.force
     load_before = os.getloadavg()
     started = time.perf_counter()
@@ -53,7 +56,7 @@ def main() -> None:
 
     record = {
         "profile": args.profile,
-        "root": str(root),
+        "cache_key": {"kind": key.kind, "short": key.short, "digest": key.digest},
         "this_call_wall_s": wall,
         "built_in_this_call": not cached,
         "build": build,

@@ -27,15 +27,28 @@ REFERENCE_DIR_ENV = "GRASPSR_REFERENCE_DIR"
 CACHE_DIR_ENV = "GRASPSR_CACHE_DIR"
 
 
+class PathSettingError(FileNotFoundError):
+    """A folder named by a parameter or an environment variable is missing, is not a folder, or cannot be
+    created. The message names the parameter or variable, the path and what was expected.
+
+    A subclass of ``FileNotFoundError`` so that callers that already handle a missing folder (the CLI
+    prints such errors as ``graspsr: error: ...`` with exit status 2) handle this one too.
+    """
+
+
 def _chosen_dir(override: str | os.PathLike[str] | None, env: str, what: str, expected: str) -> Path | None:
     """``override``, else ``$env``, as an existing folder (``None`` when neither is set)."""
     chosen = override or os.environ.get(env)
     if not chosen:
         return None
+    source = what if override else f"${env}"
     path = Path(chosen).expanduser().resolve()
+    if path.exists() and not path.is_dir():
+        raise PathSettingError(f"{source} {path} is a file, not a folder: expected a folder holding {expected} "
+                               "(see data/README.md)")
     if not path.is_dir():
-        raise FileNotFoundError(f"{what} {path} does not exist: expected a folder holding {expected} "
-                                "(see data/README.md)")
+        raise PathSettingError(f"{what} {path} ({source}) does not exist: expected a folder holding {expected} "
+                               "(see data/README.md)")
     return path
 
 
@@ -74,11 +87,32 @@ def reference_dir(override: str | os.PathLike[str] | None = None) -> Path | None
     return DEFAULT_REFERENCE_DIR if DEFAULT_REFERENCE_DIR.is_dir() else None
 
 
-def cache_dir() -> Path:
-    """Folder for caches (trained models, rendered datasets): ``$GRASPSR_CACHE_DIR`` or ``data/cache``."""
+def _cache_root() -> Path:
+    """Where the cache folder is (``$GRASPSR_CACHE_DIR`` or ``data/cache``), resolved; nothing created or checked."""
     chosen = os.environ.get(CACHE_DIR_ENV)
-    path = Path(chosen).expanduser().resolve() if chosen else DEFAULT_DATA_DIR / "cache"
-    path.mkdir(parents=True, exist_ok=True)
+    return Path(chosen).expanduser().resolve() if chosen else DEFAULT_DATA_DIR / "cache"
+
+
+def cache_dir() -> Path:
+    """Folder for caches (trained models, rendered datasets): ``$GRASPSR_CACHE_DIR`` or ``data/cache``.
+
+    The folder is created when absent.
+
+    Raises:
+        PathSettingError: the path exists but is not a folder, or it cannot be created (a parent is a
+            file, no permission); the message names ``$GRASPSR_CACHE_DIR`` (or ``data/cache``) and the path.
+    """
+    path = _cache_root()
+    source = f"${CACHE_DIR_ENV}" if os.environ.get(CACHE_DIR_ENV) else "the default cache folder (data/cache)"
+    if path.exists() and not path.is_dir():
+        raise PathSettingError(f"{source} {path} is a file, not a folder: expected a folder for trained models "
+                               f"and rendered datasets (set {CACHE_DIR_ENV} to a folder, or unset it for "
+                               "data/cache)")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise PathSettingError(f"{source} {path} cannot be created ({error.strerror or error}): expected a "
+                               f"folder this user can write (set {CACHE_DIR_ENV} to one)") from None
     return path
 
 
@@ -87,15 +121,71 @@ def results_dir(profile: str) -> Path:
     return RESULTS_DIR / profile
 
 
-def display_path(path: os.PathLike[str] | str) -> str:
-    """``path`` relative to the repository (or as ``../`` for its parent, e.g. ``../shared``) when possible.
+#: Prefix of :func:`display_path` for a path inside the cache folder.
+CACHE_PREFIX = "cache:"
+#: Prefix of :func:`display_path` for a path outside the repository, its parent folder and the cache.
+OUTSIDE_PREFIX = "<outside>/"
 
-    Used for everything written to results/, so that committed outputs hold no machine-specific paths.
+
+def _relative(path: Path, base: Path) -> str | None:
+    try:
+        return path.relative_to(base).as_posix()
+    except ValueError:
+        return None
+
+
+def _parent_is_usable() -> bool:
+    """Whether the repository's parent folder may be shown as ``../`` (not when it is the file-system root,
+    where every absolute path would be "relative" to it)."""
+    return REPO_ROOT.parent != Path(REPO_ROOT.anchor)
+
+
+def display_path(path: os.PathLike[str] | str) -> str:
+    """``path`` as it is written to results/: never an absolute or machine-specific path.
+
+    Forms, first match wins:
+
+    * inside the cache folder (:func:`cache_dir`, wherever it is): ``cache:<path under the cache>``,
+      e.g. ``cache:rendered_cornell/d61910086eaf`` (the entry's kind and key, the same on every machine);
+    * inside the repository: the repository-relative path (``results/default/01_datasets``);
+    * inside the repository's parent folder: ``../<path>`` (``../shared/data``, the reference subsets);
+    * inside ``$GRASPSR_DATA_DIR`` / ``$GRASPSR_REFERENCE_DIR`` (when set):
+      ``data-dir:<path under it>`` / ``reference-dir:<path under it>``;
+    * anywhere else: ``<outside>/<file name>`` (only the last component is kept).
+
+    For records and messages only: use :func:`kernel_path` for a path a process must open.
     """
-    resolved = Path(path).resolve()
-    for base, prefix in ((REPO_ROOT, ""), (REPO_ROOT.parent, "../")):
-        try:
-            return prefix + str(resolved.relative_to(base))
-        except ValueError:
-            continue
+    resolved = Path(path).expanduser().resolve()
+    in_cache = _relative(resolved, _cache_root())
+    if in_cache is not None:
+        return CACHE_PREFIX + in_cache
+    in_repo = _relative(resolved, REPO_ROOT)
+    if in_repo is not None:
+        return in_repo
+    if _parent_is_usable():
+        in_parent = _relative(resolved, REPO_ROOT.parent)
+        if in_parent is not None:
+            return "../" + in_parent
+    for env, prefix in ((DATA_DIR_ENV, "data-dir:"), (REFERENCE_DIR_ENV, "reference-dir:")):
+        chosen = os.environ.get(env)
+        inside = _relative(resolved, Path(chosen).expanduser().resolve()) if chosen else None
+        if inside is not None:
+            return prefix + inside
+    return OUTSIDE_PREFIX + resolved.name
+
+
+def kernel_path(path: os.PathLike[str] | str) -> str:
+    """``path`` as a process whose working directory is the repository root can open it (a notebook kernel).
+
+    Relative to the repository when inside it (``results/default/.staging/01_datasets``), ``../<path>``
+    inside its parent folder, else absolute. Not for records: see :func:`display_path`.
+    """
+    resolved = Path(path).expanduser().resolve()
+    in_repo = _relative(resolved, REPO_ROOT)
+    if in_repo is not None:
+        return in_repo
+    if _parent_is_usable():
+        in_parent = _relative(resolved, REPO_ROOT.parent)
+        if in_parent is not None:
+            return "../" + in_parent
     return str(resolved)

@@ -32,11 +32,11 @@ output_dir: str = ""  # staging folder of this run (set by the runner; empty for
 data_dir: str = ""  # folder of real datasets (set by the runner; empty for data/)
 reference_dir: str = ""  # folder of real reference subsets (set by the runner; empty when absent)
 dry_run: bool = False  # one image per panel (set by the runner)
-seed: int = 0  # seed of the choice of images shown
-n_grasp_panels: int = 6  # Cornell-format images drawn in Fig 2.6
-n_sr_panels: int = 3  # photographs in the Fig 1.3-style panels
-sr_crop_px: int = 192  # side of the HR crop shown in the SR panels, pixels
-rendered_dataset: str = "default"  # size of the rendered embedded dataset used without real Cornell: smoke, default or paper
+seed: int = 0  # seed of the choice of images shown [>= 0]
+n_grasp_panels: int = 6  # Cornell-format images drawn in Fig 2.6 [>= 1]
+n_sr_panels: int = 3  # photographs in the Fig 1.3-style panels [>= 1]
+sr_crop_px: int = 192  # side of the HR crop shown in the SR panels, pixels [>= 1]
+rendered_dataset: str = "default"  # size of the rendered embedded dataset used without real Cornell [one of: smoke, default, paper]
 
 # %%
 from pathlib import Path

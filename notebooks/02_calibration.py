@@ -33,16 +33,16 @@ output_dir: str = ""  # staging folder of this run (set by the runner; empty for
 data_dir: str = ""  # folder of real datasets (set by the runner; empty for data/)
 reference_dir: str = ""  # folder of real reference subsets (set by the runner; empty when absent)
 dry_run: bool = False  # a few placements only (set by the runner)
-seed: int = 0  # seed of the experiment (each run derives its scene and placements from it)
-n_runs: int = 2  # independent runs of the procedure (new scene, placements and noise each)
-n_train: int = 100  # learning placements per run (the curve spans 1 to n_train samples)
-n_test: int = 30  # held-out placements per run
-n_orderings: int = 10  # orders of each run's learning placements (the first is the order placed)
-mlp_sample_counts: list = [10, 20, 40, 70, 100]  # sample counts at which the MLP is fitted
-mlp_orderings: int = 3  # orders of the learning placements for the MLP
-camera_tilt_deg: float = 2.0  # tilt of the camera from looking straight down, degrees
-camera_roll_deg: float = 1.0  # roll of the camera about its optical axis, degrees
-distortion_px_at_corner: float = 1.0  # lens distortion, displacement at the image corner, pixels
+seed: int = 0  # seed of the experiment (each run derives its scene and placements from it) [>= 0]
+n_runs: int = 2  # independent runs of the procedure (new scene, placements and noise each) [>= 1]
+n_train: int = 100  # learning placements per run (the curve spans 1 to n_train samples) [>= 1]
+n_test: int = 30  # held-out placements per run [>= 1]
+n_orderings: int = 10  # orders of each run's learning placements (the first is the order placed) [>= 1]
+mlp_sample_counts: list = [10, 20, 40, 70, 100]  # sample counts at which the MLP is fitted [each >= 1]
+mlp_orderings: int = 3  # orders of the learning placements for the MLP [>= 1]
+camera_tilt_deg: float = 2.0  # tilt of the camera from looking straight down, degrees [-45, 45]
+camera_roll_deg: float = 1.0  # roll of the camera about its optical axis, degrees [-180, 180]
+distortion_px_at_corner: float = 1.0  # lens distortion, displacement at the image corner, pixels [>= 0]
 
 # %%
 

@@ -38,26 +38,26 @@ output_dir: str = ""  # staging folder of this run (set by the runner; empty for
 data_dir: str = ""  # folder of real datasets (set by the runner; empty for data/)
 reference_dir: str = ""  # folder of real reference subsets (set by the runner; empty when absent)
 dry_run: bool = False  # one epoch, one fold, the smoke dataset (set by the runner)
-seed: int = 0  # seed of folds, initialisation and augmentation
-rendered_dataset: str = "default"  # size of the rendered dataset: smoke, default or paper
-k_folds: int = 3  # folds of each cross-validation split (the thesis: 5)
-claim_folds: int = 3  # object-wise folds run for the five rows the claims rest on
-other_folds: int = 1  # object-wise folds run for the other three rows
-image_folds: int = 1  # image-wise folds run for every row
-val_fraction: float = 0.15  # share of the training folds (whole objects object-wise) kept for model selection
-epochs: int = 4  # training epochs per fold
-batch_size: int = 8  # images per step
-learning_rate: float = 0.002  # Adam learning rate (cosine decay)
-width_darknet19: float = 0.25  # channel multiplier of Darknet-19 (1.0: the full network of the thesis)
-width_resnet50: float = 0.125  # channel multiplier of ResNet-50
-width_alexnet: float = 0.25  # channel multiplier of AlexNet
+seed: int = 0  # seed of folds, initialisation and augmentation [>= 0]
+rendered_dataset: str = "default"  # size of the rendered dataset [one of: smoke, default, paper]
+k_folds: int = 3  # folds of each cross-validation split (the thesis: 5) [>= 2]
+claim_folds: int = 3  # object-wise folds run for the five rows the claims rest on [>= 0]
+other_folds: int = 1  # object-wise folds run for the other three rows [>= 0]
+image_folds: int = 1  # image-wise folds run for every row [>= 0]
+val_fraction: float = 0.15  # share of the training folds (whole objects object-wise) kept for model selection [> 0, < 1]
+epochs: int = 4  # training epochs per fold [>= 1]
+batch_size: int = 8  # images per step [>= 1]
+learning_rate: float = 0.002  # Adam learning rate (cosine decay) [> 0]
+width_darknet19: float = 0.25  # channel multiplier of Darknet-19 (1.0: the full network of the thesis) [> 0]
+width_resnet50: float = 0.125  # channel multiplier of ResNet-50 [> 0]
+width_alexnet: float = 0.25  # channel multiplier of AlexNet [> 0]
 bf16: bool = True  # bf16 autocast for training and evaluation (fast on CPUs with AMX)
 pretrained_dir: str = ""  # folder with local ImageNet weights (torchvision .pth, darknet19.weights); empty: none
-transfer_epochs: int = 5  # epochs of the transfer models trained on the whole rendered dataset
-real_cv_folds: int = 3  # object-wise folds of the cross-validation inside the real images (0: skip)
-latency_repeats: int = 10  # timed forward passes per row (warm, batch 1)
-threads: int = 2  # torch threads
-device: str = "auto"  # cpu, cuda, or auto (cuda when available)
+transfer_epochs: int = 5  # epochs of the transfer models trained on the whole rendered dataset [>= 1]
+real_cv_folds: int = 3  # object-wise folds of the cross-validation inside the real images (0: skip) [>= 0]
+latency_repeats: int = 10  # timed forward passes per row (warm, batch 1) [>= 1]
+threads: int = 2  # torch threads [>= 1]
+device: str = "auto"  # cpu, cuda, or auto (cuda when available) [one of: auto, cpu, cuda]
 
 # %%
 import math
@@ -72,6 +72,7 @@ from graspsr_lib.grasp import experiments as ex
 from graspsr_lib.grasp.augment import AugmentConfig
 from graspsr_lib.grasp.backbones import BACKBONES
 from graspsr_lib.grasp.cornell import find_cornell_root, load_cornell
+from graspsr_lib.grasp.detect import CACHE_KEY_ENTRY
 from graspsr_lib.grasp.detector import build_detector, save_checkpoint, weight_size_mb
 from graspsr_lib.grasp.figures import detections_figure, multigrasp_figure
 from graspsr_lib.grasp.inference import latency_ms, multigrasp
@@ -104,7 +105,7 @@ config = TrainConfig(epochs=epochs, batch_size=batch_size, learning_rate=learnin
                      augment=AugmentConfig(), loss=LossConfig(), bf16=bf16, channels_last=True)
 transfer_config = TrainConfig(epochs=transfer_epochs, batch_size=batch_size, learning_rate=learning_rate, seed=seed,
                               augment=AugmentConfig(), loss=LossConfig(), bf16=bf16, channels_last=True)
-cache_root = paths.cache_dir() / "grasp_detectors"
+cache_root = paths.cache_dir()  # the model cache: detectors in detector/<key>/, keyed by config, data and code
 rendered_params = RenderedDatasetParams.named(rendered_dataset)
 protocol = {
     "metric": "rectangle metric: Jaccard > threshold and angle difference < 30 deg, top-1 grasp per image",
@@ -355,7 +356,8 @@ weights_path = run.output_dir / "ours360.pt"
 size_mb = weight_size_mb(model_360)
 record_360 = transfer[ex.OURS_360.label()].record
 if size_mb < 20:
-    save_checkpoint(model_360, weights_path, extra={"record": record_360})
+    save_checkpoint(model_360, weights_path, extra={"record": record_360,
+                                                    CACHE_KEY_ENTRY: transfer[ex.OURS_360.label()].key.as_record()})
     run.write_table(pd.DataFrame([{"file": weights_path.name, "detector": model_360.config.describe(),
                                    "weight_mb_fp32": size_mb, "trained_on": "whole rendered dataset",
                                    "best_epoch": record_360["best_epoch"], "pretrained": record_360["pretrained"],

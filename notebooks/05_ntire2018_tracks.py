@@ -37,33 +37,33 @@ output_dir: str = ""  # staging folder of this run (set by the runner; empty for
 data_dir: str = ""  # folder of real datasets (set by the runner; empty for data/)
 reference_dir: str = ""  # folder of real reference subsets (set by the runner; empty when absent)
 dry_run: bool = False  # one iteration per training and one small image per table (set by the runner)
-seed: int = 0  # seed of the split, the patches, the weights and the synthetic degradations
-n_train_images: int = 0  # training HR images (0 takes every image of the training side)
-n_eval_images: int = 3  # evaluation HR images (DIV2K from 0801)
-sr_blocks: int = 4  # residual blocks of EDSR-PP and EDSR (thesis 32)
-sr_width: int = 24  # feature channels of EDSR-PP and EDSR (thesis 256)
-sr_res_scale: float = 1.0  # residual scaling of EDSR-PP and EDSR (thesis 0.1)
-pyramid_variant: str = "thesis"  # EDSR-PP pyramid: thesis (bins 1 to 4) or authors (identity and bins 1 to 3)
+seed: int = 0  # seed of the split, the patches, the weights and the synthetic degradations [>= 0]
+n_train_images: int = 0  # training HR images (0 takes every image of the training side) [>= 0]
+n_eval_images: int = 3  # evaluation HR images (DIV2K from 0801) [>= 1]
+sr_blocks: int = 4  # residual blocks of EDSR-PP and EDSR (thesis 32) [>= 1]
+sr_width: int = 24  # feature channels of EDSR-PP and EDSR (thesis 256) [>= 1]
+sr_res_scale: float = 1.0  # residual scaling of EDSR-PP and EDSR (thesis 0.1) [> 0]
+pyramid_variant: str = "thesis"  # EDSR-PP pyramid: thesis (bins 1 to 4) or authors (identity and bins 1 to 3) [one of: thesis, authors]
 bicubic_residual: bool = True  # EDSR-PP and EDSR predict a residual over bicubic (CPU profiles; off in the thesis)
-dn_blocks: int = 4  # residual blocks of DnResNet (thesis 16)
-dn_width: int = 32  # feature channels of DnResNet (thesis 128)
-batch_size: int = 8  # patches per batch (thesis 16)
-patch: int = 32  # LR input patch of each module in pixels (thesis 48)
-iterations: int = 300  # batches of each long training (thesis 300 epochs of 1000 batches)
-lr: float = 0.001  # Adam learning rate (thesis 1e-4)
-lr_step_fraction: float = 0.6666666666666666  # fraction of a long training after which the rate drops (thesis 1/3)
-lr_decay: float = 0.1  # factor of that drop (thesis 0.1)
-fine_tune_iterations: int = 100  # batches of each re-training of a recycled module (thesis 100 epochs)
-fine_tune_lr: float = 0.0001  # Adam learning rate of the re-training (thesis 1e-5)
+dn_blocks: int = 4  # residual blocks of DnResNet (thesis 16) [>= 1]
+dn_width: int = 32  # feature channels of DnResNet (thesis 128) [>= 1]
+batch_size: int = 8  # patches per batch (thesis 16) [>= 1]
+patch: int = 32  # LR input patch of each module in pixels (thesis 48) [>= 4]
+iterations: int = 300  # batches of each long training (thesis 300 epochs of 1000 batches) [>= 1]
+lr: float = 0.001  # Adam learning rate (thesis 1e-4) [> 0]
+lr_step_fraction: float = 0.6666666666666666  # fraction of a long training after which the rate drops (thesis 1/3) [0, 1]
+lr_decay: float = 0.1  # factor of that drop (thesis 0.1) [> 0, <= 1]
+fine_tune_iterations: int = 100  # batches of each re-training of a recycled module (thesis 100 epochs) [>= 0]
+fine_tune_lr: float = 0.0001  # Adam learning rate of the re-training (thesis 1e-5) [> 0]
 bf16: bool = False  # bfloat16 autocast of the training forward passes
 sequential_retraining: bool = True  # re-train EMBSR x8's later modules on the ensemble outputs of the earlier ones
 self_ensemble: bool = True  # 8-variant geometric self-ensemble per module (EMBSR) and for EDSR+
-edsr_budget: str = "module"  # EDSR iterations: module (as one EMBSR module) or chain (as the whole EMBSR chain)
-tile: int = 256  # tile side of the inference in LR pixels
-overlap: int = 16  # tile overlap in LR pixels
-threads: int = 0  # torch CPU threads (0 keeps torch's default)
+edsr_budget: str = "module"  # EDSR iterations: module (as one EMBSR module) or chain (as the whole EMBSR chain) [one of: module, chain]
+tile: int = 256  # tile side of the inference in LR pixels [>= 1]
+overlap: int = 16  # tile overlap in LR pixels [>= 0]
+threads: int = 0  # torch CPU threads (0 keeps torch's default) [>= 0]
 device: str = "auto"  # auto, cpu or cuda
-figure_crop_px: int = 128  # side of the HR crops in the figures
+figure_crop_px: int = 128  # side of the HR crops in the figures [>= 1]
 
 # %%
 import atexit

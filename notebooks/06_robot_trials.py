@@ -36,23 +36,23 @@ output_dir: str = ""  # staging folder of this run (set by the runner; empty for
 data_dir: str = ""  # folder of real datasets (set by the runner; empty for data/)
 reference_dir: str = ""  # folder of real reference subsets (set by the runner; empty when absent)
 dry_run: bool = False  # one repetition, one object, the smoke dataset (set by the runner)
-seed: int = 0  # seed of the detectors' training (as in 03) and of the trials
-repetitions: int = 5  # trials per object and method (the thesis: 5)
-hold_s: float = 3.0  # the object must stay lifted this long, seconds
-calibration_placements: int = 50  # automatic placements of the calibration (as in 02)
-rendered_dataset: str = "default"  # rendered dataset the detectors are trained on (as in 03)
-transfer_epochs: int = 5  # epochs of Ours(224) and Ours(360) (must match 03 to reuse its models)
-batch_size: int = 8  # as in 03
-learning_rate: float = 0.002  # as in 03
-width_darknet19: float = 0.25  # as in 03
+seed: int = 0  # seed of the detectors' training (as in 03) and of the trials [>= 0]
+repetitions: int = 5  # trials per object and method (the thesis: 5) [>= 1]
+hold_s: float = 3.0  # the object must stay lifted this long, seconds [> 0]
+calibration_placements: int = 50  # automatic placements of the calibration (as in 02) [>= 1]
+rendered_dataset: str = "default"  # rendered dataset the detectors are trained on (as in 03) [one of: smoke, default, paper]
+transfer_epochs: int = 5  # epochs of Ours(224) and Ours(360) (must match 03 to reuse its models) [>= 1]
+batch_size: int = 8  # as in 03 [>= 1]
+learning_rate: float = 0.002  # as in 03 [> 0]
+width_darknet19: float = 0.25  # as in 03 [> 0]
 bf16: bool = True  # as in 03
-val_fraction: float = 0.15  # as in 03
-lenz_epochs: int = 8  # epochs of the Lenz classifier
-multigrasp_epochs: int = 6  # epochs of MultiGrasp
-multigrasp_width: float = 0.25  # channel multiplier of the MultiGrasp network
-clutter_heaps: int = 1  # cluttered heaps per method (0: skip)
-clutter_objects: int = 4  # objects per heap
-threads: int = 2  # torch threads
+val_fraction: float = 0.15  # as in 03 [> 0, < 1]
+lenz_epochs: int = 8  # epochs of the Lenz classifier [>= 1]
+multigrasp_epochs: int = 6  # epochs of MultiGrasp [>= 1]
+multigrasp_width: float = 0.25  # channel multiplier of the MultiGrasp network [> 0]
+clutter_heaps: int = 1  # cluttered heaps per method (0: skip) [>= 0]
+clutter_objects: int = 4  # objects per heap [>= 1]
+threads: int = 2  # torch threads [>= 1]
 
 # %%
 import time
@@ -109,18 +109,18 @@ images = dict(enumerate(load_images(rendered, depth=True)))
 transfer_config = TrainConfig(epochs=transfer_epochs, batch_size=batch_size, learning_rate=learning_rate, seed=seed,
                               augment=AugmentConfig(), loss=LossConfig(), bf16=bf16, channels_last=True)
 ours = {row: ex.transfer_detector(row, rendered, images, transfer_config, width_darknet19,
-                                  cache_root / "grasp_detectors", val_fraction=val_fraction, seed=seed)
+                                  cache_root, val_fraction=val_fraction, seed=seed)
         for row in (ex.OURS_224, ex.OURS_360)}
 print({row.label(): t.record["from_cache"] for row, t in ours.items()}, "(True: reused from 03's cache)")
+protocol["detector_cache_keys"] = {row.label(): t.record["key"] for row, t in ours.items()}
 lenz_config = LenzConfig(seed=seed, epochs=lenz_epochs)
 multigrasp_config = MultiGraspConfig(seed=seed, epochs=multigrasp_epochs, width_mult=multigrasp_width)
 
 validation = ex.fold_splits(rendered, "object", k=5, seed=seed, val_fraction=0.0)[0]
 train_part = np.concatenate([validation.train, validation.val])
 baseline_scores = []
-for name, build in (("Lenz (ours)", lambda idx: cached_lenz(rendered, idx, lenz_config, cache_root / "grasp_baselines")),
-                    ("MultiGrasp (ours)", lambda idx: cached_multigrasp(rendered, idx, multigrasp_config,
-                                                                        cache_root / "grasp_baselines"))):
+for name, build in (("Lenz (ours)", lambda idx: cached_lenz(rendered, idx, lenz_config, cache_root)),
+                    ("MultiGrasp (ours)", lambda idx: cached_multigrasp(rendered, idx, multigrasp_config, cache_root))):
     scores = evaluate_on_cornell(build(train_part), rendered, validation.test)
     baseline_scores.append({"method": name, "split": "object-wise fold 0 of 5", "n_test": len(validation.test),
                             **{ex.THRESHOLD_COLUMNS[t]: v for t, v in scores.items()}})
@@ -128,8 +128,8 @@ thesis_21 = thesis_table("table_2_1").set_index("method")
 for entry, thesis_name in zip(baseline_scores, ("Lenz [15]", "Redmon [17]")):
     entry["thesis_object_25"] = float(thesis_21.loc[thesis_name, "object_25"])
     entry["thesis_row"] = thesis_name
-lenz = cached_lenz(rendered, np.arange(len(rendered)), lenz_config, cache_root / "grasp_baselines")
-multigrasp_model = cached_multigrasp(rendered, np.arange(len(rendered)), multigrasp_config, cache_root / "grasp_baselines")
+lenz = cached_lenz(rendered, np.arange(len(rendered)), lenz_config, cache_root)
+multigrasp_model = cached_multigrasp(rendered, np.arange(len(rendered)), multigrasp_config, cache_root)
 validation_table = pd.DataFrame(baseline_scores)
 run.write_table(validation_table, "baselines_on_cornell_format", caption=(
     "Lenz and MultiGrasp reimplementations validated on the rendered Cornell-format data (object-wise fold 0 of "

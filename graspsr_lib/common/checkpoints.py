@@ -47,24 +47,10 @@ def load_checkpoint(path: Path, kind: str | tuple[str, ...], *, map_location: st
     Raises :class:`CheckpointError` naming ``path`` for a missing, truncated, corrupt or foreign file, a
     pickle holding code or objects other than plain data, or a checkpoint of another kind or format.
     """
-    import pickle
-
-    import torch
-
     path = Path(path)
     kinds = (kind,) if isinstance(kind, str) else tuple(kind)
     expected = " or ".join(repr(k) for k in kinds)
-    if not path.is_file():
-        raise CheckpointError(f"{path}: no such checkpoint file (expected a graspsr {expected} checkpoint)")
-    try:
-        data = torch.load(path, map_location=map_location, weights_only=True)
-    except pickle.UnpicklingError as exc:
-        raise CheckpointError(f"{path}: refused, it holds objects other than tensors and plain values "
-                              f"(a safe load never runs them; expected a graspsr {expected} checkpoint): "
-                              f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
-    except Exception as exc:  # noqa: BLE001 - truncated zip, not a torch file, ...
-        raise CheckpointError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {exc}); "
-                              f"expected a graspsr {expected} checkpoint written by torch.save") from None
+    data = safe_load(path, f"a graspsr {expected} checkpoint", map_location=map_location)
     if not isinstance(data, dict) or "kind" not in data or "format" not in data:
         raise CheckpointError(f"{path}: not a graspsr checkpoint (no 'kind' and 'format' entries); "
                               f"expected a {expected} checkpoint")
@@ -73,3 +59,43 @@ def load_checkpoint(path: Path, kind: str | tuple[str, ...], *, map_location: st
     if data["format"] != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path}: checkpoint format {data['format']!r}; expected {CHECKPOINT_FORMAT}")
     return data
+
+
+def safe_load(path: Path, expected: str, *, map_location: str = "cpu") -> Any:
+    """``torch.load(path, weights_only=True)``; :class:`CheckpointError` naming ``path`` and ``expected``
+    (what the caller wanted, e.g. ``"a graspsr 'detector' checkpoint"``) for a missing, truncated, corrupt
+    or foreign file, or a pickle holding code or objects other than plain data (never run).
+
+    For readers of layouts older than :func:`save_checkpoint`'s; new code calls :func:`load_checkpoint`.
+    """
+    import pickle
+    import zipfile
+
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        what = "a folder" if path.is_dir() else "no such file"
+        raise CheckpointError(f"{path}: {what}; expected {expected} (a .pt file)")
+    try:
+        return torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as exc:
+        if not zipfile.is_zipfile(path):
+            raise CheckpointError(f"{path}: not a readable checkpoint (not the zip archive torch.save writes; "
+                                  f"{_unpickling_reason(exc)}); expected {expected}") from None
+        raise CheckpointError(f"{path}: refused, it holds objects other than tensors and plain values "
+                              f"(a safe load never runs them; expected {expected}): "
+                              f"{_unpickling_reason(exc)}") from None
+    except Exception as exc:  # noqa: BLE001 - truncated zip, not a torch file, ...
+        raise CheckpointError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {exc}); "
+                              f"expected {expected} written by torch.save") from None
+
+
+def _unpickling_reason(error: Exception) -> str:
+    """The informative line of torch's weights-only refusal (``Trying to load unsupported GLOBAL posix.system
+    ...``, ``Unsupported operand 110``) rather than its generic first paragraph."""
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    for line in lines:
+        if "GLOBAL" in line or line.startswith("Unsupported"):
+            return line
+    return lines[0] if lines else type(error).__name__

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from graspsr_lib import paths
+from graspsr_lib.common.cpu import cpu_capabilities
 
 #: Distributions whose versions are recorded with every result (the direct dependencies).
 RECORDED_PACKAGES: tuple[str, ...] = (
@@ -51,14 +52,13 @@ def package_versions(names: tuple[str, ...] = RECORDED_PACKAGES) -> dict[str, st
 
 
 def machine() -> dict[str, Any]:
-    """CPU, GPU and torch thread facts of this machine."""
-    cpu_model = platform.processor() or None
-    cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.is_file():
-        for line in cpuinfo.read_text(errors="replace").splitlines():
-            if line.startswith("model name"):
-                cpu_model = line.split(":", 1)[1].strip()
-                break
+    """CPU, GPU and torch thread facts of this machine.
+
+    ``cpu_capabilities`` is :meth:`graspsr_lib.common.cpu.CpuCapabilities.as_record`: the AVX2, AVX-512,
+    VNNI, native-bf16 and AMX flags, torch's CPU capability and the default precision they imply.
+    """
+    caps = cpu_capabilities()
+    cpu_model = caps.model_name or platform.processor() or None
     facts: dict[str, Any] = {
         "platform": platform.platform(),
         "python": sys.version.split()[0],
@@ -67,6 +67,7 @@ def machine() -> dict[str, Any]:
         "torch_threads": None,
         "cuda_available": None,
         "gpu": None,
+        "cpu_capabilities": caps.as_record(),
     }
     import torch
 

@@ -33,7 +33,6 @@ embed the first 8 hex digits of their sha256) and Darknet's ``.weights`` binary 
 """
 from __future__ import annotations
 
-import hashlib
 import re
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -45,6 +44,8 @@ import torch.nn.functional as F
 from torchvision.models.resnet import Bottleneck
 
 from graspsr_lib import paths
+from graspsr_lib.common.checkpoints import safe_load
+from graspsr_lib.common.provenance import sha256_file
 
 BACKBONES: tuple[str, ...] = ("alexnet", "darknet19", "resnet50")
 MIN_CHANNELS = 4
@@ -288,15 +289,6 @@ def input_normalisation(name: str) -> tuple[tuple[float, ...], tuple[float, ...]
     return IMAGENET_MEAN, IMAGENET_STD
 
 
-def sha256_file(path: Path) -> str:
-    """Hex sha256 of a file, read in 1 MiB blocks."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 class DarknetWeights(NamedTuple):
     """A Darknet ``.weights`` file: header ``major.minor.revision``, images ``seen``, and the float32 values."""
 
@@ -369,7 +361,7 @@ def load_darknet19_weights(trunk: Darknet19, path: Path) -> DarknetWeights:
 
 def _torchvision_state(name: str, path: Path) -> dict[str, torch.Tensor]:
     """The trunk's part of a torchvision ImageNet checkpoint (``features.*`` / all but ``fc.*``)."""
-    state = torch.load(path, map_location="cpu", weights_only=True)
+    state = safe_load(path, f"torchvision's {name} ImageNet state dict")
     if not isinstance(state, dict):
         raise ValueError(f"{path}: expected a torchvision {name} state dict, got {type(state).__name__}")
     if name == "alexnet":

@@ -1,14 +1,17 @@
 """What the two baseline reimplementations (Lenz, MultiGrasp) share: input checks, in-memory training
 crops, flips, checkpoints, the training cache and the Cornell evaluation.
 
+Checkpoints are :mod:`graspsr_lib.common.checkpoints` files (``weights_only=True``, their ``kind`` recorded
+and checked); the training cache is the model cache (:mod:`graspsr_lib.common.cache`), keyed by the config,
+the ordered image ids, the sha256 of every file read, the seed, the numerics package versions and the code
+fingerprint of the baseline's module.
+
 Coordinates follow :mod:`graspsr_lib.grasp.crop`: continuous pixels, x right, y down. A model's
 ``detect(rgb, depth, k)`` takes a square crop (uint8 ``(S, S, 3)``, float32 ``(S, S)`` metres) and
 returns :class:`~graspsr_lib.grasp.inference.Detections` in that crop's pixels.
 """
 from __future__ import annotations
 
-import hashlib
-import json
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -17,17 +20,19 @@ from typing import Any, NamedTuple, Protocol, TypeVar
 
 import cv2
 import numpy as np
-import torch
-
-from graspsr_lib.grasp.backbones import sha256_file
+from graspsr_lib.common.cache import Cache, CacheKey, make_key
+from graspsr_lib.common.checkpoints import CheckpointError
+from graspsr_lib.common.checkpoints import load_checkpoint as load_plain_checkpoint
+from graspsr_lib.common.checkpoints import save_checkpoint as save_plain_checkpoint
+from graspsr_lib.common.provenance import sha256_file
 from graspsr_lib.grasp.cornell import CornellDataset, CornellSample, sample_files
 from graspsr_lib.grasp.crop import CroppedSample, CropWindow, crop_rectangles, crop_sample, evaluation_crop, training_crop
 from graspsr_lib.grasp.inference import Detections
 from graspsr_lib.grasp.metric import THESIS_JACCARD_THRESHOLDS, rectangle_metric_at_thresholds
 from graspsr_lib.grasp.rectangles import corners_to_grasp, grasp_to_corners
 
-CHECKPOINT_FORMAT = 1
-"""Version of the checkpoint layout written by :func:`save_checkpoint`."""
+MODEL_NAME = "model.pt"
+"""The checkpoint file inside a baseline's cache entry."""
 
 
 class Detector(Protocol):
@@ -137,64 +142,71 @@ def flip_crop(
 
 
 def save_checkpoint(path: Path, kind: str, config: dict[str, Any], payload: dict[str, Any]) -> None:
-    """Write ``{"format", "kind", "config", **payload}`` with ``torch.save`` (parent folders created)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save({"format": CHECKPOINT_FORMAT, "kind": kind, "config": config, **payload}, path)
+    """Write a ``kind`` checkpoint ``{"format", "kind", "config", **payload}`` atomically (folders created);
+    ``payload`` holds tensors and plain values only (``TypeError`` otherwise)."""
+    save_plain_checkpoint(Path(path), kind, {"config": config, **payload})
 
 
 def load_checkpoint(path: Path, kind: str, config: dict[str, Any] | None) -> dict[str, Any]:
-    """Read a checkpoint of ``kind``; ``ValueError`` for another kind, format or (when given) config."""
+    """Read a checkpoint of ``kind`` with ``weights_only=True``; :class:`CheckpointError` (a ``ValueError``)
+    naming ``path`` for a missing, corrupt or foreign file, a pickle holding code, another kind or format,
+    or (when ``config`` is given) a model trained with another config."""
     path = Path(path)
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as error:  # noqa: BLE001 - any unreadable file gets the same message
-        raise ValueError(f"{path}: not a readable {kind} checkpoint ({error})") from None
-    if not isinstance(data, dict) or "kind" not in data:
-        raise ValueError(f"{path}: not a graspsr baseline checkpoint; expected a {kind!r} checkpoint")
-    if data["kind"] != kind:
-        raise ValueError(f"{path}: holds a {data['kind']!r} model; expected a {kind!r} checkpoint")
-    if data.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{path}: checkpoint format {data.get('format')}; expected {CHECKPOINT_FORMAT}")
+    data = load_plain_checkpoint(path, kind)
+    if not isinstance(data.get("config"), dict):
+        raise CheckpointError(f"{path}: a {kind!r} checkpoint without its config; expected one written by "
+                              "save_checkpoint")
     if config is not None and data["config"] != config:
         changed = sorted(k for k in set(config) | set(data["config"]) if config.get(k) != data["config"].get(k))
-        raise ValueError(f"{path}: trained with another config (differs in {changed}); expected {config}")
+        raise CheckpointError(f"{path}: trained with another config (differs in {changed}); expected {config}")
     return data
 
 
-def training_key(kind: str, config: dict[str, Any], dataset: CornellDataset, indices: Sequence[int]) -> str:
-    """sha256 of the kind, ``config``, the image ids used and the sha256 of each of their files."""
-    digest = hashlib.sha256()
-    digest.update(json.dumps({"kind": kind, "config": config}, sort_keys=True).encode())
+def training_key(kind: str, config: dict[str, Any], dataset: CornellDataset, indices: Sequence[int], *,
+                 entry: str) -> CacheKey:
+    """The cache key of a baseline trained by the code of module ``entry`` on ``dataset[indices]``.
+
+    ``kind`` is the cache kind (``"baseline/lenz"``); config: ``config`` and the ordered image ids; files:
+    ``{"train:<image id>/<file name>": sha256}`` of every file read; seeds: ``config["seed"]`` when present.
+    """
+    files: dict[str, str] = {}
+    image_ids = []
     for index in indices:
         sample = dataset[int(index)]
-        digest.update(f"{sample.image_id}:".encode())
+        image_ids.append(int(sample.image_id))
         for path in sample_files(sample):
-            digest.update(f"{path.name}={sha256_file(path)};".encode())
-    return digest.hexdigest()
+            files[f"train:{sample.image_id}/{path.name}"] = sha256_file(path)
+    seeds = {"seed": int(config["seed"])} if "seed" in config else {}
+    return make_key(kind, entries=[entry], config={"config": config, "train_images": image_ids}, files=files,
+                    seeds=seeds)
 
 
 ModelT = TypeVar("ModelT")
 
 
 def cached_training(
-    kind: str,
-    config: dict[str, Any],
-    dataset: CornellDataset,
-    indices: Sequence[int],
-    cache_dir: Path,
+    key: CacheKey,
+    cache: Cache | Path,
+    *,
     train: Callable[[], ModelT],
     load: Callable[[Path], ModelT],
     save: Callable[[ModelT, Path], None],
 ) -> ModelT:
-    """``load`` the model cached under ``cache_dir/<kind>/<first 16 hex of training_key>.pt``, else ``train``
-    and ``save`` it there."""
-    path = Path(cache_dir) / kind / f"{training_key(kind, config, dataset, indices)[:16]}.pt"
-    if path.is_file():
-        return load(path)
-    model = train()
-    save(model, path)
-    return model
+    """``load`` the model of the cache entry of ``key`` (:func:`training_key`), ``<cache root>/<kind>/<key>/``
+    :data:`MODEL_NAME`, else ``train`` it and ``save`` it there (published complete, under the entry lock).
+
+    ``cache`` is a :class:`~graspsr_lib.common.cache.Cache` or its root folder (e.g. ``paths.cache_dir()``).
+    """
+    store = cache if isinstance(cache, Cache) else Cache(Path(cache))
+    built: list[ModelT] = []
+
+    def build(staged: Path, work: Path) -> None:
+        model = train()
+        save(model, staged / MODEL_NAME)
+        built.append(model)
+
+    folder, _ = store.get_or_build(key, build)
+    return built[0] if built else load(folder / MODEL_NAME)
 
 
 def check_indices(dataset: CornellDataset, indices: Sequence[int]) -> np.ndarray:

@@ -12,7 +12,18 @@ Layout of the original release (any subset of the numbered folders may be presen
 Corner convention of the rectangles: ``(N, 4, 2)`` arrays of ``(x, y)`` pixels, x right, y down,
 origin at the top-left of the image; the edge p0->p1 is the gripper opening (``w``), p1->p2 runs along a
 gripper plate (``h``). Rectangles with ``NaN`` corners (pcd0132cpos.txt, pcd0165cpos.txt) are dropped
-whole and counted.
+whole and counted. See ``docs/protocols.md`` ("Cornell grasp dataset").
+
+What is refused (never read as real data), naming the file and, for text files, the line:
+
+* a rectangle corner that is infinite, or outside the corner bounds: ``x`` in ``[-W, 2 W]`` and ``y`` in
+  ``[-H, 2 H]`` for a ``W x H`` image (:data:`CORNER_MARGIN`: one image size beyond each border; labels
+  of grasps near the border may stick out of the image, never by more than that);
+* a rectangle file whose number of corner lines is not a multiple of 4, or with a line that is not two
+  numbers;
+* an ``r.png`` or ``d.tiff`` that is empty, cannot be opened, is not a PNG / TIFF, is truncated, or has
+  another size than :data:`IMAGE_SHAPE` (checked from the file headers when the dataset is listed, so a
+  broken file is never recorded as part of a complete real source).
 """
 from __future__ import annotations
 
@@ -37,27 +48,48 @@ CORNELL_LAYOUT = (
     "pcdNNNNcneg.txt and pcdNNNNd.tiff or the point cloud pcdNNNN.txt, with z.txt beside the folders"
 )
 _RECTANGLE_FORMAT = "4 lines per rectangle, each 'x y' (two floats, NaN allowed)"
+CORNER_MARGIN = 1.0
+"""Corner bounds, in image sizes beyond each border: ``x`` in ``[-m W, (1 + m) W]``, ``y`` likewise with ``H``."""
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"
+_TIFF_SIGNATURES = (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+")
 
 
 class CornellFormatError(ValueError):
     """A Cornell file or folder does not have the expected content or layout."""
 
 
-def read_rectangles(path: Path) -> tuple[np.ndarray, int]:
-    """Read a ``cpos.txt`` / ``cneg.txt`` file.
+def corner_bounds(image_shape: tuple[int, int] = IMAGE_SHAPE) -> tuple[tuple[float, float], tuple[float, float]]:
+    """``((x_min, x_max), (y_min, y_max))`` pixels a rectangle corner may take in an image of
+    ``image_shape = (H, W)``: :data:`CORNER_MARGIN` image sizes beyond each border."""
+    height, width = image_shape
+    return ((-CORNER_MARGIN * width, (1 + CORNER_MARGIN) * width),
+            (-CORNER_MARGIN * height, (1 + CORNER_MARGIN) * height))
+
+
+def read_rectangles(path: Path, image_shape: tuple[int, int] = IMAGE_SHAPE) -> tuple[np.ndarray, int]:
+    """Read a ``cpos.txt`` / ``cneg.txt`` file of an image of ``image_shape = (H, W)`` pixels.
 
     Returns:
         corners: float64 ``(N, 4, 2)`` ``(x, y)`` pixels of the rectangles without any ``NaN`` corner.
-        n_nan_dropped: how many 4-line rectangles were dropped because a corner holds ``NaN`` (or inf).
+        n_nan_dropped: how many 4-line rectangles were dropped because a corner holds ``NaN``.
 
     Raises:
-        CornellFormatError: a line without exactly two numbers, or a line count not a multiple of 4;
-            the message names the file, the line number and the expected format.
+        CornellFormatError: a line without exactly two numbers, an infinite value, a corner outside
+            :func:`corner_bounds`, or a line count not a multiple of 4; the message names the file, the line
+            number and what was expected.
     """
     path = Path(path)
+    (x_min, x_max), (y_min, y_max) = corner_bounds(image_shape)
+    bounds = (f"x in [{x_min:g}, {x_max:g}] and y in [{y_min:g}, {y_max:g}] px "
+              f"for a {image_shape[1]}x{image_shape[0]} image")
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as error:
+        raise CornellFormatError(f"{path}: cannot be read as text ({error}); expected {_RECTANGLE_FORMAT}") from None
     points: list[tuple[float, float]] = []
     last_line_no = 0
-    for line_no, line in enumerate(path.read_text().splitlines(), start=1):
+    for line_no, line in enumerate(text.splitlines(), start=1):
         fields = line.split()
         if not fields:
             continue
@@ -67,11 +99,18 @@ def read_rectangles(path: Path) -> tuple[np.ndarray, int]:
                 f"{path}:{line_no}: found {len(fields)} fields {line.strip()!r}; expected {_RECTANGLE_FORMAT}"
             )
         try:
-            points.append((float(fields[0]), float(fields[1])))
+            x, y = float(fields[0]), float(fields[1])
         except ValueError:
             raise CornellFormatError(
                 f"{path}:{line_no}: not a number in {line.strip()!r}; expected {_RECTANGLE_FORMAT}"
             ) from None
+        if math.isinf(x) or math.isinf(y):
+            raise CornellFormatError(f"{path}:{line_no}: infinite corner {line.strip()!r}; expected finite "
+                                     f"pixels ({bounds}) or NaN for a rectangle to drop")
+        if not (math.isnan(x) or x_min <= x <= x_max) or not (math.isnan(y) or y_min <= y <= y_max):
+            raise CornellFormatError(f"{path}:{line_no}: corner {line.strip()!r} is far outside the image; "
+                                     f"expected {bounds}")
+        points.append((x, y))
     if len(points) % 4:
         raise CornellFormatError(
             f"{path}:{last_line_no}: {len(points)} corner lines is not a multiple of 4; expected {_RECTANGLE_FORMAT}"
@@ -79,6 +118,88 @@ def read_rectangles(path: Path) -> tuple[np.ndarray, int]:
     corners = np.asarray(points, dtype=np.float64).reshape(-1, 4, 2)
     finite = np.isfinite(corners).all(axis=(1, 2))
     return corners[finite], int((~finite).sum())
+
+
+def check_png_file(path: Path, shape: tuple[int, int] = IMAGE_SHAPE) -> None:
+    """Refuse an ``r.png`` that is empty, unreadable, not a PNG, truncated (no final ``IEND`` chunk) or not
+    ``shape = (H, W)`` pixels, from its first and last bytes only (no decoding).
+
+    Raises:
+        CornellFormatError: naming the file and what was expected.
+    """
+    path = Path(path)
+    expected = f"expected a {shape[1]}x{shape[0]} RGB PNG"
+    head, tail, size = _head_and_tail(path, 24, len(_PNG_END), expected)
+    if not head.startswith(_PNG_SIGNATURE) or head[12:16] != b"IHDR":
+        raise CornellFormatError(f"{path}: not a PNG file ({size} bytes); {expected}")
+    if tail != _PNG_END:
+        raise CornellFormatError(f"{path}: truncated PNG ({size} bytes, no final IEND chunk); {expected}")
+    width, height = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    if (height, width) != tuple(shape):
+        raise CornellFormatError(f"{path}: image is {width}x{height}; {expected}")
+
+
+def check_tiff_file(path: Path, shape: tuple[int, int] = IMAGE_SHAPE) -> None:
+    """Refuse a ``d.tiff`` that is empty, unreadable, not a TIFF, truncated (its image data reach past the
+    end of the file) or not one ``shape = (H, W)`` plane, from its header only (no decoding).
+
+    Raises:
+        CornellFormatError: naming the file and what was expected.
+    """
+    path = Path(path)
+    expected = f"expected a float32 {shape[1]}x{shape[0]} depth TIFF (metres)"
+    head, _, size = _head_and_tail(path, 4, 0, expected)
+    if head not in _TIFF_SIGNATURES:
+        raise CornellFormatError(f"{path}: not a TIFF file ({size} bytes); {expected}")
+    try:
+        with tifffile.TiffFile(path) as tiff:
+            page = tiff.pages[0]
+            page_shape = tuple(int(n) for n in page.shape)
+            data_end = max((o + n for o, n in zip(page.dataoffsets, page.databytecounts)), default=0)
+    except Exception as error:  # tifffile raises several types for a broken header
+        raise CornellFormatError(f"{path}: unreadable TIFF ({type(error).__name__}: {error}); {expected}") from None
+    if page_shape != tuple(shape):
+        raise CornellFormatError(f"{path}: depth of shape {page_shape}; {expected}")
+    if data_end > size:
+        raise CornellFormatError(f"{path}: truncated TIFF ({size} bytes, image data up to byte {data_end}); {expected}")
+
+
+def read_depth_tiff(path: Path, shape: tuple[int, int] | None = IMAGE_SHAPE) -> np.ndarray:
+    """float32 ``(H, W)`` depth in metres from a TIFF; ``shape`` (``None``: any) is checked.
+
+    Raises:
+        CornellFormatError: an empty, unreadable, truncated or non-TIFF file, or another shape (file named).
+    """
+    path = Path(path)
+    expected = "expected a float32 depth TIFF (metres)" + (f" of {shape[1]}x{shape[0]}" if shape else "")
+    if not path.is_file():
+        raise FileNotFoundError(f"depth image {path} does not exist; {expected}")
+    if path.stat().st_size == 0:
+        raise CornellFormatError(f"{path}: empty file (0 bytes); {expected}")
+    try:
+        depth = np.asarray(tifffile.imread(path), dtype=np.float32)
+    except Exception as error:  # tifffile raises several types for broken files
+        raise CornellFormatError(f"{path}: unreadable TIFF ({type(error).__name__}: {error}); {expected}") from None
+    if depth.ndim != 2 or (shape is not None and depth.shape != tuple(shape)):
+        raise CornellFormatError(f"{path}: depth of shape {depth.shape}; {expected}")
+    return depth
+
+
+def _head_and_tail(path: Path, n_head: int, n_tail: int, expected: str) -> tuple[bytes, bytes, int]:
+    """The first ``n_head`` and last ``n_tail`` bytes of ``path`` and its size; empty or unreadable refused."""
+    try:
+        size = path.stat().st_size
+        if size == 0:
+            raise CornellFormatError(f"{path}: empty file (0 bytes); {expected}")
+        with open(path, "rb") as handle:
+            head = handle.read(n_head)
+            tail = b""
+            if n_tail:
+                handle.seek(max(0, size - n_tail))
+                tail = handle.read(n_tail)
+    except OSError as error:
+        raise CornellFormatError(f"{path}: cannot be read ({error.strerror or error}); {expected}") from None
+    return head, tail, size
 
 
 def read_object_map(path: Path) -> dict[int, tuple[int, str]]:
@@ -251,8 +372,7 @@ class CornellSample:
     def load_depth(self) -> np.ndarray:
         """float32 ``(480, 640)`` depth in metres: the ``d.tiff`` when present, else from the point cloud."""
         if self.depth_path is not None:
-            depth = np.asarray(tifffile.imread(self.depth_path), dtype=np.float32)
-            source = self.depth_path
+            depth, source = read_depth_tiff(self.depth_path, shape=None), self.depth_path
         elif self.pcd_path is not None:
             depth, source = read_pcd_depth(self.pcd_path), self.pcd_path
         else:
@@ -309,7 +429,8 @@ class CornellDataset(Sequence[CornellSample]):
         Raises:
             FileNotFoundError: no numbered folder, no ``z.txt``, or an image lacking ``r.png``/``cpos.txt``
                 (or depth, with ``require_depth``); the message names the path and the expected layout.
-            CornellFormatError: malformed rectangle or object-map files, or an image absent from ``z.txt``.
+            CornellFormatError: malformed rectangle or object-map files (a corner out of bounds included),
+                an empty, truncated or wrong-size ``r.png`` / ``d.tiff``, or an image absent from ``z.txt``.
         """
         root = Path(root)
         folders = _numbered_folders(root)
@@ -422,6 +543,9 @@ def _make_sample(
         raise FileNotFoundError(f"{stem}d.tiff and {stem}.txt both missing (no depth); {CORNELL_LAYOUT}")
     if image_id not in objects:
         raise CornellFormatError(f"{stem}r.png: image {image_id} absent from {OBJECT_MAP_NAME}; expected one object")
+    check_png_file(files["r.png"])
+    if depth_path is not None:
+        check_tiff_file(depth_path)
     positives, nan_pos = read_rectangles(files["cpos.txt"])
     if "cneg.txt" in files:
         negatives, nan_neg = read_rectangles(files["cneg.txt"])

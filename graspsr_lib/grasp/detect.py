@@ -10,16 +10,23 @@ Inputs: an 8-bit RGB image (3 channels; grey, alpha or 16-bit images are refused
 depth, needed by RG-D detectors, as a float TIFF in metres (Cornell's ``d.tiff``) or a 16-bit PNG in
 millimetres; it must be finite (holes as 0) and the size of the image.
 
+Only the centred 360x360 window of a larger image is searched: grasps outside it are never found (the
+JSON's ``window`` gives the searched region in image pixels and says so).
+
 Default checkpoint: ``results/default/03_cornell_grasp_detection/ours360.pt``, the default profile's
-Ours(360) (Darknet-19, offset, RGB), committed with its provenance.
+Ours(360) (Darknet-19, offset, RGB), committed with its provenance and its cache key. Checkpoints are read
+with ``weights_only=True`` (a pickle holding code is refused, never run). When the key recorded in the file
+no longer matches the current code (or no key is recorded), it is loaded with a warning, returned in the
+JSON's ``warnings``, that names the command regenerating it (:data:`REGENERATE_COMMAND`).
 """
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+import warnings
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import cv2
 import numpy as np
@@ -31,9 +38,53 @@ from graspsr_lib.grasp.detector import GraspDetector, load_checkpoint
 from graspsr_lib.grasp.encoding import STRIDE_PX
 from graspsr_lib.grasp.inference import Detections, detect_in_window
 from graspsr_lib.common.atomic import atomic_write_bytes, atomic_write_text
+from graspsr_lib.common.cache import staleness
 
 TRAINING_NOTEBOOK = "03_cornell_grasp_detection"
 DEFAULT_CHECKPOINT_NAME = "ours360.pt"
+REGENERATE_COMMAND = f"graspsr run {TRAINING_NOTEBOOK} --profile default"
+"""The command that writes ``ours360.pt`` again with the current code."""
+CACHE_KEY_ENTRY = "cache_key"
+"""The entry of a detector checkpoint's ``extra`` holding the key record of the run that trained it."""
+SEARCH_NOTE = ("only the centred 360x360 window of the image is searched (the whole image when a side is under "
+               "360 pixels); grasps outside it are not found")
+
+
+class CommittedDetector(NamedTuple):
+    """Weights loaded from a committed checkpoint: the model, its ``extra`` and the staleness warnings."""
+
+    model: GraspDetector
+    extra: dict[str, Any]
+    warnings: list[str]
+
+
+def weights_warnings(extra: dict[str, Any], path: Path, *, regenerate: str = REGENERATE_COMMAND) -> list[str]:
+    """Why the current code might not produce the weights at ``path`` (empty when it would): no cache key
+    recorded in ``extra``, or the recorded key's code fingerprint or package versions no longer match
+    (:func:`graspsr_lib.common.cache.staleness`). Each message names the file (repository-relative when
+    inside it) and ``regenerate``."""
+    record = extra.get(CACHE_KEY_ENTRY)
+    shown = paths.display_path(path)
+    if not isinstance(record, dict):
+        return [f"{shown}: records no cache key, so whether the current code would produce these weights is "
+                f"unknown; regenerate them with `{regenerate}`"]
+    reasons = staleness(record)
+    if not reasons:
+        return []
+    return [f"{shown}: stale weights, the current code would not produce them ({'; '.join(reasons)}); "
+            f"regenerate them with `{regenerate}`"]
+
+
+def load_committed_detector(path: Path, *, regenerate: str = REGENERATE_COMMAND) -> CommittedDetector:
+    """Load detector weights (e.g. ``ours360.pt``) safely, warning (``warnings.warn`` and returned) when
+    they are stale or record no cache key; :class:`~graspsr_lib.common.checkpoints.CheckpointError` naming
+    ``path`` for anything that is not a detector checkpoint (a folder, a pickle holding code, ...)."""
+    path = Path(path)
+    loaded = load_checkpoint(path)
+    found = weights_warnings(loaded.extra, path, regenerate=regenerate)
+    for message in found:
+        warnings.warn(message, stacklevel=2)
+    return CommittedDetector(loaded.model, loaded.extra, found)
 
 
 def default_checkpoint(profile: str = "default") -> Path:
@@ -58,8 +109,15 @@ def read_depth(path: Path, shape: tuple[int, int]) -> np.ndarray:
     """float32 ``(H, W)`` metres from a float TIFF (metres) or a 16-bit PNG (millimetres)."""
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no depth file there")
+    if path.stat().st_size == 0:
+        raise ValueError(f"{path}: empty depth file (0 bytes); expected a float TIFF in metres or a 16-bit PNG "
+                         "in millimetres")
     if path.suffix.lower() in (".tif", ".tiff"):
-        depth = np.asarray(tifffile.imread(path), dtype=np.float32)
+        try:
+            depth = np.asarray(tifffile.imread(path), dtype=np.float32)
+        except Exception as error:  # noqa: BLE001 - tifffile raises several types for a damaged file
+            raise ValueError(f"{path}: not a readable TIFF ({type(error).__name__}: {error}); expected a float "
+                             "TIFF depth in metres") from None
     else:
         raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if raw is None or raw.dtype != np.uint16 or raw.ndim != 2:
@@ -95,12 +153,18 @@ def detect_image(model: GraspDetector, rgb: np.ndarray, depth: np.ndarray | None
                             k=k)
 
 
-def detections_json(detections: Detections, *, image: Path, checkpoint: Path, model: GraspDetector) -> dict[str, Any]:
+def detections_json(detections: Detections, *, image: Path, checkpoint: Path, model: GraspDetector,
+                    window: CropWindow | None = None,
+                    checkpoint_warnings: list[str] | None = None) -> dict[str, Any]:
     """JSON-ready grasps: centre, angle (degrees, anticlockwise as displayed), opening ``w`` and plate ``h``
-    (pixels), probability and the four corners (``p0 -> p1`` the opening), most probable first."""
+    (pixels), probability and the four corners (``p0 -> p1`` the opening), most probable first; the searched
+    ``window`` (image pixels) and the ``checkpoint_warnings`` (as ``warnings``)."""
+    searched = None if window is None else {"left": window.left, "top": window.top, "size": window.size,
+                                            "resized_to": window.output_size, "note": SEARCH_NOTE}
     return {
         "image": str(image), "checkpoint": str(checkpoint), "detector": model.config.describe(),
         "coordinates": "image pixels, x right, y down; theta anticlockwise as displayed",
+        "window": searched, "warnings": list(checkpoint_warnings or []),
         "grasps": [{"x": float(g[0]), "y": float(g[1]), "theta_deg": float(np.degrees(g[2])), "w": float(g[3]),
                     "h": float(g[4]), "probability": float(p), "corners": c.round(3).tolist()}
                    for g, p, c in zip(detections.grasps, detections.probability, detections.corners)],
@@ -121,35 +185,61 @@ def overlay_png(rgb: np.ndarray, detections: Detections, path: Path) -> None:
     atomic_write_bytes(path, encoded.tobytes())
 
 
-def add_detect_command(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    """Add ``detect RGB [DEPTH] [--checkpoint PATH] [--top-k K] [--out-dir DIR]``."""
-    parser = subparsers.add_parser("detect", help="grasps for your own RGB(-D) image from a trained detector")
-    parser.add_argument("rgb", type=Path, help="8-bit RGB image (PNG, JPEG, ...)")
-    parser.add_argument("depth", type=Path, nargs="?", default=None,
-                        help="depth: float TIFF in metres or 16-bit PNG in millimetres (RG-D detectors)")
-    parser.add_argument("--checkpoint", type=Path, default=None,
-                        help=f"detector checkpoint (default: the default profile's {DEFAULT_CHECKPOINT_NAME})")
-    parser.add_argument("--top-k", type=int, default=5, help="grasps kept after NMS")
-    parser.add_argument("--out-dir", type=Path, default=None, help="where the JSON and PNG go (default: beside RGB)")
-    return parser
+def _checkpoint_path(given: Path | None) -> Path:
+    """The checkpoint to read: ``given`` or the default one; ``FileNotFoundError`` / ``ValueError`` saying
+    what was expected (a .pt file) when it is missing or a folder."""
+    if given is None:
+        checkpoint = default_checkpoint()
+        if not checkpoint.is_file():
+            raise FileNotFoundError(f"no detector checkpoint at {checkpoint}: pass --checkpoint or run "
+                                    f"`{REGENERATE_COMMAND}` first")
+        return checkpoint
+    if given.is_dir():
+        raise ValueError(f"--checkpoint {given} is a folder; expected a detector checkpoint .pt file (e.g. "
+                         f"{given / DEFAULT_CHECKPOINT_NAME} if it is there)")
+    if not given.is_file():
+        raise FileNotFoundError(f"no detector checkpoint at {given}: pass --checkpoint with a .pt file or run "
+                                f"`{REGENERATE_COMMAND}` first")
+    return given
+
+
+def _out_dir(given: Path | None, rgb: Path) -> Path:
+    """The output folder (created); ``ValueError`` when ``--out-dir`` is a file or cannot be created."""
+    out_dir = given or rgb.parent
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ValueError(f"--out-dir {out_dir} is a file; expected a folder (created when missing) for the "
+                         "JSON and PNG")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ValueError(f"--out-dir {out_dir}: cannot create the folder ({error.strerror or error}); expected a "
+                         "writable folder path") from None
+    return out_dir
 
 
 def run_detect(args: argparse.Namespace) -> int:
-    """Run ``detect``: write ``<stem>_grasps.json`` and ``<stem>_grasps.png``; print their paths."""
+    """Run ``detect``: write ``<stem>_grasps.json`` and ``<stem>_grasps.png``; print their paths.
+
+    Staleness warnings of the checkpoint go to stderr and into the JSON's ``warnings``.
+    """
     try:
-        checkpoint = args.checkpoint or default_checkpoint()
-        if not checkpoint.is_file():
-            raise FileNotFoundError(f"no detector checkpoint at {checkpoint}: pass --checkpoint or run "
-                                    f"`graspsr run {TRAINING_NOTEBOOK}` first")
-        model = load_checkpoint(checkpoint).model
+        checkpoint = _checkpoint_path(args.checkpoint)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # printed below, once, in the CLI's own format
+            committed = load_committed_detector(checkpoint)
+        for message in committed.warnings:
+            print(f"graspsr detect: warning: {message}", file=sys.stderr)
+        model = committed.model
         rgb = read_rgb(args.rgb)
         depth = read_depth(args.depth, rgb.shape[:2]) if args.depth is not None else None
         detections = detect_image(model, rgb, depth, k=args.top_k)
-        out_dir = args.out_dir or args.rgb.parent
-        out_dir.mkdir(parents=True, exist_ok=True)
+        window = detection_window(rgb.shape[:2], model.config.input_size[0])
+        out_dir = _out_dir(args.out_dir, args.rgb)
         json_path, png_path = out_dir / f"{args.rgb.stem}_grasps.json", out_dir / f"{args.rgb.stem}_grasps.png"
         atomic_write_text(json_path, json.dumps(detections_json(detections, image=args.rgb, checkpoint=checkpoint,
-                                                                 model=model), indent=1))
+                                                                 model=model, window=window,
+                                                                 checkpoint_warnings=committed.warnings),
+                                         indent=1))
         overlay_png(rgb, detections, png_path)
     except (FileNotFoundError, ValueError, OSError) as error:
         print(f"graspsr detect: error: {error}", file=sys.stderr)

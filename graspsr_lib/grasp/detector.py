@@ -9,7 +9,6 @@ records the size the detector is meant for (224 or 360) and is part of its ident
 """
 from __future__ import annotations
 
-import io
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Literal, NamedTuple
@@ -38,12 +37,15 @@ from graspsr_lib.grasp.encoding import (
     encode_targets,
     grid_shape,
 )
-from graspsr_lib.common.atomic import atomic_write_bytes
+from graspsr_lib.common.checkpoints import CHECKPOINT_FORMAT, CheckpointError, safe_load
+from graspsr_lib.common.checkpoints import save_checkpoint as save_plain_checkpoint
 
 Channels = Literal["rgb", "rgd"]
 CHANNEL_LAYOUTS: tuple[str, ...] = ("rgb", "rgd")
-CHECKPOINT_FORMAT = "graspsr-grasp-detector"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_KIND = "grasp_detector"
+"""The ``kind`` of a detector weights file (:func:`save_checkpoint`): cached models and ``ours360.pt``."""
+LEGACY_FORMAT = ("graspsr-grasp-detector", 1)
+"""``(format, version)`` of detector files written before checkpoints recorded their kind (still read)."""
 
 
 @dataclass(frozen=True)
@@ -260,36 +262,40 @@ class Checkpoint(NamedTuple):
 
 
 def save_checkpoint(model: GraspDetector, path: Path, *, extra: dict[str, Any] | None = None) -> None:
-    """Write the detector (config, weights, pretrained provenance) and ``extra`` to ``path`` atomically.
+    """Write the detector (config, weights, pretrained provenance) and ``extra`` to ``path`` atomically,
+    as a :data:`CHECKPOINT_KIND` checkpoint (:func:`graspsr_lib.common.checkpoints.save_checkpoint`).
 
     ``extra`` must hold only what ``torch.load(weights_only=True)`` accepts: tensors, numbers, strings,
-    and lists / tuples / dicts of them (store numpy RNG states as JSON strings).
+    and lists / tuples / dicts of them (store numpy RNG states as JSON strings); ``TypeError`` otherwise.
     """
-    payload = {
-        "format": CHECKPOINT_FORMAT,
-        "version": CHECKPOINT_VERSION,
+    save_plain_checkpoint(Path(path), CHECKPOINT_KIND, {
         "config": model.config.as_dict(),
         "pretrained": model.pretrained,
         "state_dict": model.state_dict(),
         "extra": extra or {},
-    }
-    buffer = io.BytesIO()
-    torch.save(payload, buffer)
-    atomic_write_bytes(Path(path), buffer.getvalue())
+    })
 
 
 def _read_checkpoint(path: Path, map_location: str | torch.device) -> dict[str, Any]:
+    """The payload of a detector file, read with ``weights_only=True``; :class:`CheckpointError` (a
+    ``ValueError``) naming ``path`` for anything else. Files of the :data:`LEGACY_FORMAT` are accepted."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint: no file at {path}; expected one written by save_checkpoint")
-    try:
-        payload = torch.load(path, map_location=map_location, weights_only=True)
-    except Exception as error:  # torch raises several types for a file that is not a checkpoint
-        raise ValueError(f"{path}: cannot be read as a grasp-detector checkpoint: {error}") from None
-    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{path}: not a grasp-detector checkpoint (expected format {CHECKPOINT_FORMAT!r})")
-    if payload.get("version") != CHECKPOINT_VERSION:
-        raise ValueError(f"{path}: checkpoint version {payload.get('version')}; expected {CHECKPOINT_VERSION}")
+    expected = f"a graspsr {CHECKPOINT_KIND!r} checkpoint (grasp-detector weights written by save_checkpoint)"
+    payload = safe_load(path, expected, map_location=str(map_location))
+    if not isinstance(payload, dict):
+        raise CheckpointError(f"{path}: holds a {type(payload).__name__}, not a grasp-detector checkpoint; "
+                              f"expected {expected}")
+    if (payload.get("format"), payload.get("version")) == LEGACY_FORMAT:
+        return payload
+    if payload.get("format") != CHECKPOINT_FORMAT or "kind" not in payload:
+        raise CheckpointError(f"{path}: not a grasp-detector checkpoint (no graspsr 'format' and 'kind'); "
+                              f"expected {expected}")
+    if payload["kind"] != CHECKPOINT_KIND:
+        raise CheckpointError(f"{path}: a {payload['kind']!r} checkpoint, not grasp-detector weights; "
+                              f"expected {expected}")
+    missing = [name for name in ("config", "pretrained", "state_dict", "extra") if name not in payload]
+    if missing:
+        raise CheckpointError(f"{path}: grasp-detector checkpoint without {missing}; expected {expected}")
     return payload
 
 

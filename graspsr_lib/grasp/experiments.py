@@ -1,6 +1,6 @@
 """Table 2.1 and the claims it supports: cross-validation of the detector rows, trivial baseline, transfer.
 
-Protocol (thesis Section 2.3.1 and ``protocols.md``): five-fold cross-validation, image-wise (images shuffled
+Protocol (thesis Section 2.3.1 and ``docs/protocols.md``): five-fold cross-validation, image-wise (images shuffled
 into folds) and object-wise (objects shuffled into folds, every image of an object in one fold; asserted when
 the folds are built). For test fold ``k`` the other folds are the training data; a seeded share of them
 (whole objects in the object-wise split) is held out for model selection, so the test fold never chooses
@@ -29,6 +29,7 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
+from graspsr_lib.common.cache import Cache
 from graspsr_lib.grasp.cornell import CornellDataset
 from graspsr_lib.grasp.crop import CROP_SIZE_PX, CroppedSample
 from graspsr_lib.grasp.encoding import N_ANGLE_CLASSES, angle_to_class, class_to_angle
@@ -184,10 +185,13 @@ class Plan:
                 raise ValueError(f"plan: {n} folds for {label!r} {split}-wise; expected 0..{self.k}")
 
 
-def cross_validate(dataset: CornellDataset, images: dict[int, LoadedImage], plan: Plan, cache_root: Path, *,
+def cross_validate(dataset: CornellDataset, images: dict[int, LoadedImage], plan: Plan,
+                   cache_root: Cache | Path, *,
                    device: str = "cpu", progress: bool = True) -> tuple[pd.DataFrame, dict[tuple[str, str, int], TrainedDetector]]:
     """Train and score every fold of ``plan``; returns one row per (split, fold, row) plus the trivial
-    baseline per (split, fold), and the trained models by ``(row label, split, fold)``."""
+    baseline per (split, fold), and the trained models by ``(row label, split, fold)``.
+
+    ``cache_root``: the model cache (a ``Cache`` or its root folder) of :func:`cached_detector`."""
     rows, models = [], {}
     jobs = [(label, split, fold) for (label, split), n in plan.folds.items() for fold in range(n)]
     splits = {s: fold_splits(dataset, s, k=plan.k, seed=plan.seed, val_fraction=plan.val_fraction)
@@ -279,10 +283,11 @@ def whole_dataset_split(dataset: CornellDataset, *, val_fraction: float, seed: i
 
 
 def transfer_detector(row: RowSpec, dataset: CornellDataset, images: dict[int, LoadedImage], config: TrainConfig,
-                      width_mult: float, cache_root: Path, *, val_fraction: float, seed: int,
+                      width_mult: float, cache_root: Cache | Path, *, val_fraction: float, seed: int,
                       pretrained: str | None = None, device: str = "cpu", progress: bool = True) -> TrainedDetector:
-    """``row`` trained on the whole ``dataset`` (see :func:`whole_dataset_split`), cached by hash: the
-    models of the transfer experiment, which the robot trials reuse."""
+    """``row`` trained on the whole ``dataset`` (see :func:`whole_dataset_split`), kept in the model cache
+    ``cache_root`` (see :func:`cached_detector`): the models of the transfer experiment, which the robot
+    trials reuse."""
     parts = whole_dataset_split(dataset, val_fraction=val_fraction, seed=seed)
     return cached_detector(row.detector(width_mult, pretrained), config, dataset, parts.train, parts.val,
                            cache_root, images=images, device=device, progress=progress)

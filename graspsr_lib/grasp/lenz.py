@@ -34,6 +34,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from graspsr_lib.common.cache import Cache, CacheKey
 from graspsr_lib.grasp.baseline_training import (
     cached_training,
     check_crop,
@@ -42,6 +43,7 @@ from graspsr_lib.grasp.baseline_training import (
     load_checkpoint,
     resize_crop,
     save_checkpoint,
+    training_key,
 )
 from graspsr_lib.grasp.cornell import CornellDataset
 from graspsr_lib.grasp.crop import CROP_SIZE_PX, crop_sample, evaluation_crop
@@ -49,7 +51,8 @@ from graspsr_lib.grasp.inference import Detections, non_maximum_suppression
 from graspsr_lib.grasp.metric import best_jaccard_within_angle
 from graspsr_lib.grasp.rectangles import corners_to_grasp, grasp_to_corners
 
-KIND = "lenz"
+KIND = "baseline/lenz"
+"""The checkpoint kind and model-cache kind of a trained model (entries ``<cache>/baseline/lenz/<key>/``)."""
 CHANNELS = 4
 """Patch channels: R, G, B in [0, 1] and relative depth."""
 NMS_POOL = 500
@@ -361,10 +364,22 @@ def train_lenz(
     return model
 
 
-def cached_lenz(dataset: CornellDataset, indices: Sequence[int], config: LenzConfig, cache_dir: Path) -> LenzModel:
-    """:func:`train_lenz` once per (config, images, file contents); later calls load the cached file."""
+def lenz_key(dataset: CornellDataset, indices: Sequence[int], config: LenzConfig) -> CacheKey:
+    """The model-cache key of :func:`cached_lenz` (kind :data:`KIND`, the code of this module's import
+    closure; see :func:`~graspsr_lib.grasp.baseline_training.training_key`)."""
+    return training_key(KIND, config.as_dict(), dataset, indices, entry=__name__)
+
+
+def cached_lenz(dataset: CornellDataset, indices: Sequence[int], config: LenzConfig,
+                cache_dir: Cache | Path) -> LenzModel:
+    """:func:`train_lenz` once per cache key (config, ordered images, file contents, seed, packages and the code
+    fingerprint of this module's import closure); later calls load the entry's checkpoint.
+
+    ``cache_dir``: the model cache (a :class:`~graspsr_lib.common.cache.Cache` or its root folder, e.g.
+    ``paths.cache_dir()``); the entry is ``<root>/baseline/lenz/<key>/``.
+    """
     return cached_training(
-        KIND, config.as_dict(), dataset, indices, cache_dir,
+        lenz_key(dataset, indices, config), cache_dir,
         train=lambda: train_lenz(dataset, indices, config, progress=False),
         load=lambda path: LenzModel.load(path, config),
         save=lambda model, path: model.save(path),

@@ -32,6 +32,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from graspsr_lib.common.cache import Cache, CacheKey
 from graspsr_lib.grasp.backbones import check_width, scaled_channels
 from graspsr_lib.grasp.baseline_training import (
     PreloadedSample,
@@ -45,13 +46,15 @@ from graspsr_lib.grasp.baseline_training import (
     random_training_crop,
     resize_crop,
     save_checkpoint,
+    training_key,
 )
 from graspsr_lib.grasp.cornell import CornellDataset
 from graspsr_lib.grasp.crop import CROP_SIZE_PX, RESIZED_SIZE_PX, rgd_input
 from graspsr_lib.grasp.inference import Detections, non_maximum_suppression
 from graspsr_lib.grasp.rectangles import corners_to_grasp
 
-KIND = "multigrasp"
+KIND = "baseline/multigrasp"
+"""The checkpoint kind and model-cache kind of a trained model (entries ``<cache>/baseline/multigrasp/<key>/``)."""
 CELL_OUTPUTS = 7
 """Per cell: ``z`` logit, ``tx``, ``ty`` (logits of the offsets), ``sin 2 theta``, ``cos 2 theta``, ``w``, ``h``."""
 STRIDE_PX = 32
@@ -305,12 +308,23 @@ def train_multigrasp(
     return MultiGraspModel(config, network.to(memory_format=torch.contiguous_format).eval(), time.perf_counter() - start)
 
 
+def multigrasp_key(dataset: CornellDataset, indices: Sequence[int], config: MultiGraspConfig) -> CacheKey:
+    """The model-cache key of :func:`cached_multigrasp` (kind :data:`KIND`, the code of this module's import
+    closure; see :func:`~graspsr_lib.grasp.baseline_training.training_key`)."""
+    return training_key(KIND, config.as_dict(), dataset, indices, entry=__name__)
+
+
 def cached_multigrasp(
-    dataset: CornellDataset, indices: Sequence[int], config: MultiGraspConfig, cache_dir: Path
+    dataset: CornellDataset, indices: Sequence[int], config: MultiGraspConfig, cache_dir: Cache | Path
 ) -> MultiGraspModel:
-    """:func:`train_multigrasp` once per (config, images, file contents); later calls load the cached file."""
+    """:func:`train_multigrasp` once per cache key (config, ordered images, file contents, seed, packages and the code
+    fingerprint of this module's import closure); later calls load the entry's checkpoint.
+
+    ``cache_dir``: the model cache (a :class:`~graspsr_lib.common.cache.Cache` or its root folder, e.g.
+    ``paths.cache_dir()``); the entry is ``<root>/baseline/multigrasp/<key>/``.
+    """
     return cached_training(
-        KIND, config.as_dict(), dataset, indices, cache_dir,
+        multigrasp_key(dataset, indices, config), cache_dir,
         train=lambda: train_multigrasp(dataset, indices, config, progress=False),
         load=lambda path: MultiGraspModel.load(path, config),
         save=lambda model, path: model.save(path),

@@ -34,7 +34,7 @@ def cornell_source(data_dir: Path | None, embedded_root: Path | None = None) -> 
     """
     real = find_cornell_root(data_dir) if data_dir is not None and data_dir.is_dir() else None
     if real is None and data_dir is not None and (data_dir / "cornell").is_dir():
-        raise FileNotFoundError(f"{display_path(data_dir / 'cornell')} exists but holds no numbered folder "
+        raise FileNotFoundError(f"{data_dir / 'cornell'} exists but holds no numbered folder "
                                 f"01..10: {CORNELL_LAYOUT}")
     if real is not None:
         return CornellSource("real", real, "Cornell grasp dataset", f"real Cornell dataset at {display_path(real)}")

@@ -14,15 +14,21 @@ One training run (:func:`train_detector`):
   is a function of the seed and the epoch, no dropout is used, batch norm is deterministic), so on the same
   machine and thread count a resumed run ends with the same weights as an uninterrupted one.
 
-:func:`cached_detector` keys a finished run by a sha256 of the detector spec, the training config and the
-data (image ids and the sha256 of every file read), so later notebooks (the robot trials) reuse it.
+:func:`cached_detector` keeps a finished run in the model cache (:mod:`graspsr_lib.common.cache`) under the key
+of :func:`run_key`: the detector spec, the training config, the device, the ordered training and validation
+image ids, the sha256 of every file read (and of the ImageNet weights), the seed, the numerics package
+versions and the code fingerprint of this module's import closure (loss, encoding, augmentation, detector,
+backbones, crops, metric...), so later notebooks (the robot trials) reuse it and a change of that code
+trains again instead of serving a model of the old code.
+
+Every checkpoint is read with ``weights_only=True``: the resume file :data:`CHECKPOINT_NAME` is a
+:data:`RESUME_KIND` checkpoint, the cached model a detector checkpoint
+(:data:`~graspsr_lib.grasp.detector.CHECKPOINT_KIND`).
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import math
-import shutil
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -46,10 +52,18 @@ from graspsr_lib.grasp.detector import (
 from graspsr_lib.grasp.loss import LossConfig, grasp_loss
 from graspsr_lib.grasp.metric import THESIS_JACCARD_THRESHOLDS, rectangle_metric_at_thresholds
 from graspsr_lib.common.atomic import atomic_write_text
+from graspsr_lib.common.cache import Cache, CacheKey, make_key
+from graspsr_lib.common.checkpoints import load_checkpoint as load_plain_checkpoint
+from graspsr_lib.common.checkpoints import save_checkpoint as save_plain_checkpoint
+from graspsr_lib.common.provenance import sha256_file
 
 CHECKPOINT_NAME = "last.pt"
 MODEL_NAME = "model.pt"
 RECORD_NAME = "training.json"
+CACHE_KIND = "detector"
+"""The model-cache kind of a trained detector (entries ``<cache>/detector/<digest>/``)."""
+RESUME_KIND = "grasp_detector_resume"
+"""The checkpoint kind of :data:`CHECKPOINT_NAME` (weights, optimizer state, history, best weights)."""
 
 
 class LoadedImage(NamedTuple):
@@ -215,11 +229,13 @@ def accuracy(grasps: np.ndarray, samples: Sequence[CroppedSample]) -> tuple[dict
 
 
 class TrainedDetector(NamedTuple):
-    """A finished run: the model at its selected epoch, the per-epoch history, and the record saved with it."""
+    """A finished run: the model at its selected epoch, the per-epoch history, the record saved with it, and
+    (from :func:`cached_detector`) its cache key, whose ``as_record()`` goes with exported weights."""
 
     model: GraspDetector
     history: pd.DataFrame
     record: dict[str, Any]
+    key: CacheKey | None = None
 
 
 def _epoch(model: GraspDetector, optimizer: torch.optim.Optimizer, images: Sequence[LoadedImage],
@@ -282,7 +298,7 @@ def train_detector(spec: DetectorSpec, train: Sequence[LoadedImage], val: Sequen
     checkpoint = run_dir / CHECKPOINT_NAME
     identity = {"spec": spec.as_dict(), "train_config": config.as_dict()}
     if checkpoint.is_file():
-        state = torch.load(checkpoint, map_location="cpu", weights_only=False)
+        state = load_plain_checkpoint(checkpoint, RESUME_KIND)
         if state["identity"] != identity:
             raise ValueError(f"{checkpoint}: a checkpoint of another run ({state['identity']}); expected "
                              f"{identity}; delete the folder to start again")
@@ -318,63 +334,86 @@ def train_detector(spec: DetectorSpec, train: Sequence[LoadedImage], val: Sequen
 
 def _save_state(path: Path, identity: dict[str, Any], model: GraspDetector, optimizer: torch.optim.Optimizer,
                 history: list[dict[str, Any]], best: dict[str, Any], epoch: int, elapsed: float) -> None:
-    partial = path.with_suffix(".partial")
-    torch.save({"identity": identity, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
-                "history": history, "best": best, "epoch": epoch, "elapsed_s": elapsed}, partial)
-    partial.replace(path)
+    """Write the resume checkpoint (a :data:`RESUME_KIND` checkpoint, atomically)."""
+    save_plain_checkpoint(path, RESUME_KIND, {
+        "identity": identity, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
+        "history": history, "best": best, "epoch": epoch, "elapsed_s": elapsed})
 
 
-def data_signature(dataset: CornellDataset, indices: Sequence[int]) -> str:
-    """sha256 over the image ids at ``indices`` and the bytes of every file they are read from."""
-    digest = hashlib.sha256()
+def data_files(dataset: CornellDataset, indices: Sequence[int], role: str) -> dict[str, str]:
+    """``{"<role>:<image id>/<file name>": sha256}`` of every file the images at ``indices`` are read from."""
+    files: dict[str, str] = {}
     for i in indices:
         sample = dataset[int(i)]
-        digest.update(f"{sample.image_id}:{sample.object_id};".encode())
         for path in sample_files(sample):
-            digest.update(hashlib.sha256(path.read_bytes()).digest())
-    return digest.hexdigest()
+            files[f"{role}:{sample.image_id}/{path.name}"] = sha256_file(path)
+    return files
 
 
-def run_key(spec: DetectorSpec, config: TrainConfig, train_signature: str, val_signature: str) -> str:
-    """The cache key of a run: 16 hex digits of a sha256 of everything that decides its weights."""
-    payload = json.dumps({"spec": spec.as_dict(), "config": config.as_dict(), "train": train_signature,
-                          "val": val_signature, "torch": torch.__version__}, sort_keys=True)
-    return hashlib.sha256(payload.encode()).hexdigest()[:16]
+def run_key(spec: DetectorSpec, config: TrainConfig, dataset: CornellDataset, train_indices: Sequence[int],
+            val_indices: Sequence[int], *, device: str = "cpu") -> CacheKey:
+    """The cache key (kind :data:`CACHE_KIND`) of a run: everything that decides its weights.
+
+    Config: the spec (the ImageNet weights by file name), the training config, ``device`` and the ordered
+    image ids of both parts (the order decides the epochs' draws); files: the sha256 of every file read,
+    prefixed ``train:`` / ``val:`` (and ``pretrained:`` for the ImageNet weights); seeds; the code
+    fingerprint of this module's import closure.
+    """
+    spec_dict = spec.as_dict()
+    files = {**data_files(dataset, train_indices, "train"), **data_files(dataset, val_indices, "val")}
+    if spec.pretrained is not None:
+        weights = Path(spec.pretrained)
+        if not weights.is_file():
+            raise FileNotFoundError(f"DetectorSpec.pretrained: no weights file at {weights}")
+        spec_dict["pretrained"] = weights.name
+        files[f"pretrained:{weights.name}"] = sha256_file(weights)
+    return make_key(CACHE_KIND, entries=[__name__], config={
+        "spec": spec_dict, "train_config": config.as_dict(), "device": str(device),
+        "train_images": [int(dataset[int(i)].image_id) for i in train_indices],
+        "val_images": [int(dataset[int(i)].image_id) for i in val_indices],
+    }, files=files, seeds={"seed": int(config.seed)})
+
+
+def as_cache(cache_root: Cache | Path) -> Cache:
+    """``cache_root`` as a :class:`~graspsr_lib.common.cache.Cache` (a path is the cache's root folder)."""
+    return cache_root if isinstance(cache_root, Cache) else Cache(Path(cache_root))
 
 
 def cached_detector(spec: DetectorSpec, config: TrainConfig, dataset: CornellDataset,
-                    train_indices: Sequence[int], val_indices: Sequence[int], cache_root: Path, *,
+                    train_indices: Sequence[int], val_indices: Sequence[int], cache_root: Cache | Path, *,
                     images: dict[int, LoadedImage] | None = None, device: str = "cpu",
                     progress: bool = True) -> TrainedDetector:
-    """Train once and cache under ``cache_root/<key>``; later calls with the same spec, config and data load it.
+    """Train once and keep the run in the model cache ``cache_root`` (a ``Cache`` or its root folder, e.g.
+    ``paths.cache_dir()``); later calls with the same :func:`run_key` load it (``record["from_cache"]``).
 
-    ``images`` (position -> loaded image) avoids re-reading images shared by several runs. An unfinished
-    run resumes from its checkpoint in ``cache_root/<key>.partial``.
+    The entry ``<root>/detector/<key>/`` holds :data:`MODEL_NAME` (a detector checkpoint whose ``extra``
+    holds the record and the key), :data:`RECORD_NAME` (record and history) and ``key.json``; the record
+    carries ``key``, the short digest. ``images`` (position -> loaded image) avoids re-reading images shared
+    by several runs. An unfinished run resumes from :data:`CHECKPOINT_NAME` in the key's work folder.
     """
-    key = run_key(spec, config, data_signature(dataset, train_indices), data_signature(dataset, val_indices))
-    final = Path(cache_root) / key
-    if (final / MODEL_NAME).is_file():
-        record = json.loads((final / RECORD_NAME).read_text())
-        loaded = load_checkpoint(final / MODEL_NAME)
-        return TrainedDetector(model=loaded.model.to(device).eval(), history=pd.DataFrame(record["history"]),
-                               record={**record["record"], "from_cache": True, "key": key})
-    partial = Path(cache_root) / f"{key}.partial"
+    cache = as_cache(cache_root)
+    key = run_key(spec, config, dataset, train_indices, val_indices, device=device)
+    built: list[TrainedDetector] = []
 
     def take(indices: Sequence[int]) -> list[LoadedImage]:
         if images is None:
             return load_images(dataset, indices, depth=spec.channels == "rgd", progress=progress)
         return [images[int(i)] for i in indices]
 
-    result = train_detector(spec, take(train_indices), take(val_indices), config, partial, device=device,
-                            progress=progress)
-    record = {**result.record, "key": key, "from_cache": False}
-    save_checkpoint(result.model, partial / MODEL_NAME, extra={"record": record})
-    atomic_write_text(partial / RECORD_NAME, json.dumps({"record": record,
-                                                         "history": result.history.to_dict("records")},
-                                                        indent=1, default=float))
-    (partial / CHECKPOINT_NAME).unlink()
-    if final.exists():
-        shutil.rmtree(final)
-    partial.rename(final)
-    return TrainedDetector(model=result.model, history=result.history, record=record)
+    def build(staged: Path, work: Path) -> None:
+        result = train_detector(spec, take(train_indices), take(val_indices), config, work, device=device,
+                                progress=progress)
+        record = {**result.record, "key": key.short, "from_cache": False}
+        save_checkpoint(result.model, staged / MODEL_NAME, extra={"record": record, "cache_key": key.as_record()})
+        atomic_write_text(staged / RECORD_NAME, json.dumps({"record": record,
+                                                            "history": result.history.to_dict("records")},
+                                                           indent=1, default=float))
+        built.append(TrainedDetector(model=result.model, history=result.history, record=record, key=key))
 
+    entry, _ = cache.get_or_build(key, build)
+    if built:
+        return built[0]
+    stored = json.loads((entry / RECORD_NAME).read_text())
+    loaded = load_checkpoint(entry / MODEL_NAME)
+    return TrainedDetector(model=loaded.model.to(device).eval(), history=pd.DataFrame(stored["history"]),
+                           record={**stored["record"], "from_cache": True, "key": key.short}, key=key)

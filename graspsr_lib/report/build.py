@@ -2,13 +2,14 @@
 from __future__ import annotations
 
 import json
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-import mistune
-
-from graspsr_lib.common.atomic import atomic_write_text
+from graspsr_lib.common.atomic import atomic_write_text, recover_folder
 from graspsr_lib.report.run import MANIFEST_FILE
+
+FAILED_FOLDER = "failed"
 
 #: Tables and figures in the order the thesis presents them.
 THESIS_ORDER: tuple[str, ...] = (
@@ -39,6 +40,36 @@ def collect_outputs(profile_dir: Path, notebook_order: list[str]) -> list[dict[s
     return [entry for _, entry in ranked]
 
 
+def recover_published(profile_dir: Path, notebook_order: list[str]) -> None:
+    """Put back every notebook folder that a kill during a folder swap left aside (as ``graspsr run`` does)."""
+    for notebook in notebook_order:
+        recover_folder(profile_dir / notebook)
+
+
+def _utc(timestamp: float) -> str:
+    return datetime.fromtimestamp(timestamp, timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
+
+
+def latest_failures(profile_dir: Path, notebook_order: list[str]) -> dict[str, str]:
+    """``{notebook: sentence}`` for each notebook whose latest attempt failed after (or without) its
+    published results: a ``failed/<notebook>.ipynb`` newer than ``<notebook>/manifest.json``."""
+    notes: dict[str, str] = {}
+    for notebook in notebook_order:
+        failed = profile_dir / FAILED_FOLDER / f"{notebook}.ipynb"
+        if not failed.is_file():
+            continue
+        failed_at = failed.stat().st_mtime
+        manifest = profile_dir / notebook / MANIFEST_FILE
+        if not manifest.is_file():
+            notes[notebook] = (f"the latest attempt failed at {_utc(failed_at)} "
+                               f"(executed copy `{FAILED_FOLDER}/{notebook}.ipynb`); no results of an earlier run")
+        elif failed_at > manifest.stat().st_mtime:
+            notes[notebook] = (f"the latest attempt failed at {_utc(failed_at)} "
+                               f"(executed copy `{FAILED_FOLDER}/{notebook}.ipynb`); the results shown are older, "
+                               f"from the run of {_utc(manifest.stat().st_mtime)}")
+    return notes
+
+
 def _sources_line(entry: dict[str, Any]) -> str:
     parts = [f"{s['name']} ({s['role']}, {s['kind']}, {s['n_files']} files)" for s in entry["data_sources"]]
     return "Data: " + ("; ".join(parts) if parts else "none recorded")
@@ -53,6 +84,11 @@ def report_markdown(profile: str, profile_dir: Path, notebook_order: list[str]) 
     missing = [nb for nb in notebook_order if not (profile_dir / nb / MANIFEST_FILE).is_file()]
     if missing:
         lines += [f"Not run (or failed) for this profile: {', '.join(missing)}.", ""]
+    failures = latest_failures(profile_dir, notebook_order)
+    if failures:
+        lines += ["**Latest attempts that failed:**", ""]
+        lines += [f"- `{notebook}`: {note}" for notebook, note in failures.items()]
+        lines.append("")
     for entry in collect_outputs(profile_dir, notebook_order):
         ref = entry.get("thesis_ref") or "Beyond the thesis"
         lines += [f"## {ref}: {entry['name']}", "", f"*{entry['caption']}*", ""]
@@ -75,7 +111,14 @@ def report_markdown(profile: str, profile_dir: Path, notebook_order: list[str]) 
 
 
 def write_report(profile: str, profile_dir: Path, notebook_order: list[str]) -> Path:
-    """Write ``REPORT.md`` and ``REPORT.html`` into ``profile_dir``; return the Markdown path."""
+    """Write ``REPORT.md`` and ``REPORT.html`` into ``profile_dir``; return the Markdown path.
+
+    Interrupted folder swaps are recovered first (:func:`recover_published`), so a complete result
+    left aside by a kill is reported, not listed as "not run".
+    """
+    import mistune
+
+    recover_published(profile_dir, notebook_order)
     text = report_markdown(profile, profile_dir, notebook_order)
     md_path = profile_dir / "REPORT.md"
     atomic_write_text(md_path, text)

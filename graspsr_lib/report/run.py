@@ -29,6 +29,7 @@ from graspsr_lib.paths import display_path
 from graspsr_lib.common import provenance
 from graspsr_lib.common.atomic import atomic_write_bytes, atomic_write_text
 from graspsr_lib.common.figures import FIGURE_FORMATS, render_figure
+from graspsr_lib.common.lifeline import exit_with_parent
 from graspsr_lib.report.tables import to_csv_text, to_latex_text, to_markdown_text
 
 RUN_FILE = "_run.json"
@@ -191,8 +192,13 @@ def open_run(notebook: str, output_dir: str, profile: str) -> Run:
     ``output_dir`` is the runner's staging folder (holding ``_run.json``), or empty when the notebook
     runs interactively, in which case outputs go to ``results/interactive/<notebook>/`` and the
     parameters are recorded as those of an interactive session.
+
+    Under the runner (``output_dir`` given) the kernel also starts its parent watch
+    (:func:`graspsr_lib.common.lifeline.exit_with_parent`): the kernel ends when the runner dies, even by
+    SIGKILL, instead of computing on for nobody.
     """
     if output_dir:
+        exit_with_parent()
         out = Path(output_dir)
         run_file = out / RUN_FILE
         if not run_file.is_file():

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -37,6 +36,7 @@ import numpy as np
 import pybullet as p
 
 from graspsr_lib import paths
+from graspsr_lib.common.atomic import atomic_write_text
 from graspsr_lib.grasp.rectangles import grasp_to_corners
 from graspsr_lib.robot import camera
 from graspsr_lib.robot.scene import client_seed
@@ -440,9 +440,7 @@ def gripper_urdf_path(gripper: LabellingGripper) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"labelling_gripper-{hashlib.sha1(text.encode()).hexdigest()[:10]}.urdf"
     if not path.is_file():
-        tmp = path.with_suffix(f".tmp{os.getpid()}")
-        tmp.write_text(text)
-        tmp.replace(path)
+        atomic_write_text(path, text)
     return path
 
 

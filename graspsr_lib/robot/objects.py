@@ -37,6 +37,7 @@ from scipy.cluster.vq import kmeans2
 from scipy.spatial import ConvexHull
 
 from graspsr_lib import paths
+from graspsr_lib.common.atomic import atomic_write_text
 from graspsr_lib.robot import scene
 
 MAX_HULLS = 3
@@ -157,9 +158,7 @@ def hull_mesh(source: str) -> tuple[Path, tuple[float, float, float]]:
     folder.mkdir(parents=True, exist_ok=True)
     out = folder / f"{source}-{hashlib.sha1(text.encode()).hexdigest()[:10]}.obj"
     if not out.is_file():
-        tmp = out.with_suffix(f".tmp{np.random.default_rng().integers(1 << 30)}")
-        tmp.write_text(text)
-        tmp.replace(out)
+        atomic_write_text(out, text)
     extents = np.ptp(np.concatenate(pieces), axis=0)
     return out, tuple(float(e) for e in extents)
 
@@ -466,9 +465,7 @@ def novel_object_urdf(name: str) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{name}-{hashlib.sha1(text.encode()).hexdigest()[:10]}.urdf"
     if not path.is_file():
-        tmp = path.with_suffix(f".tmp{np.random.default_rng().integers(1 << 30)}")
-        tmp.write_text(text)
-        tmp.replace(path)
+        atomic_write_text(path, text)
     return path
 
 

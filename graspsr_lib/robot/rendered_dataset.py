@@ -9,7 +9,8 @@ Layout written (read unchanged by :func:`graspsr_lib.grasp.cornell.load_cornell`
     <root>/01/pcd0100cneg.txt    failed candidates whose jaw line crosses the object (near misses)
     <root>/z.txt                 ``image_id object_id description background``, one line per image
     <root>/scenes.jsonl          per image: object, resting pose, camera, friction (for the quality check)
-    <root>/manifest.json         parameters, hash, counts, excluded objects and why, build times
+    <root>/manifest.json         parameters, cache key, counts, excluded objects and why, build times
+    <root>/key.json              the cache key's inputs (:mod:`graspsr_lib.common.cache`)
     <root>/clutter/              the multi-object set in the same layout (object id = scene id >= 10000;
                                  its scenes.jsonl says which object each rectangle belongs to)
 
@@ -17,21 +18,24 @@ Image ids start at 0100 and run on, 100 per numbered folder; an object's images 
 object per image in a random resting pose, ``images_per_object`` views per object on average (Cornell:
 about 3.7), each with its own table, floor, lighting, camera distance / tilt / roll, colours and textures.
 
-Built on first use under ``paths.cache_dir()/rendered_cornell/<hash>`` (the hash of the parameters and
-:data:`DATASET_VERSION`), in a ``.partial`` folder that is renamed when complete; an interrupted build
-resumes from its finished objects. Results do not depend on the number of workers.
+Built on first use into the model cache (:mod:`graspsr_lib.common.cache`), entry
+``paths.cache_dir()/rendered_dataset/<digest[:16]>`` of :func:`dataset_key`: the key hashes the parameters,
+the seed, the pybullet_data meshes the pool is drawn from, the numerics packages' versions and the code
+fingerprint of this module's import closure (rendering, labelling, objects, camera, the Cornell depth
+inpainting), so a change of that code makes a new dataset, never a stale one. Finished tasks (one per
+object or clutter scene) are kept in the key's work folder, so an interrupted build resumes from them; the
+complete dataset appears by one rename, under the entry's lock (a second process building the same
+dataset waits, then finds it). Rendering workers end when the building process dies, even by SIGKILL
+(:func:`graspsr_lib.common.lifeline.exit_with_parent`). Results do not depend on the number of workers.
 """
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import hashlib
 import json
 import math
 import os
 import shutil
 import time
-from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from multiprocessing import get_context
@@ -40,15 +44,22 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pybullet as p
+import pybullet_data
 import tifffile
 from tqdm.auto import tqdm
 
-from graspsr_lib import paths
+from graspsr_lib.common.atomic import atomic_write_text
+from graspsr_lib.common.cache import Cache, CacheKey, make_key
+from graspsr_lib.common.lifeline import ORPHAN_EXIT_STATUS, exit_with_parent
+from graspsr_lib.common.provenance import sha256_file
 from graspsr_lib.grasp.cornell import inpaint_depth
 from graspsr_lib.robot import camera, labeller, objects, scene
 
-DATASET_VERSION = 3
-"""Bump when the rendering or labelling code changes what a given parameter set produces."""
+DATASET_KIND = "rendered_dataset"
+"""Cache kind of a rendered dataset."""
+DATASET_ENTRY = "graspsr_lib.robot.rendered_dataset"
+"""The module whose import closure is the code fingerprint of every rendered dataset."""
+MANIFEST_FILE = "manifest.json"
 FIRST_IMAGE_ID = 100
 CLUTTER_OBJECT_ID_BASE = 10000
 BACKGROUND_NAME = "pcdb_0000"
@@ -142,14 +153,43 @@ class RenderedDatasetParams:
         return counts.tolist()
 
     def cache_key(self) -> str:
-        """12 hex digits of the SHA-1 of the parameters and :data:`DATASET_VERSION`."""
-        text = json.dumps({"version": DATASET_VERSION, "params": asdict(self)}, sort_keys=True)
-        return hashlib.sha1(text.encode()).hexdigest()[:12]
+        """The short digest (16 hex digits) of :func:`dataset_key`: the name of the dataset's cache entry."""
+        return dataset_key(self).short
+
+
+def pool_mesh_files() -> dict[str, Path]:
+    """Every source mesh a pool may be drawn from (:func:`graspsr_lib.robot.objects.source_mesh_path`):
+    ``{path relative to pybullet_data: path}``, the 1000 procedural blobs and the shipped meshes."""
+    root = Path(pybullet_data.getDataPath())
+    sources = [f"blob{i:03d}" for i in range(objects.N_RANDOM_URDFS)] + sorted(objects.SHIPPED_MESHES)
+    return {objects.source_mesh_path(s).relative_to(root).as_posix(): objects.source_mesh_path(s) for s in sources}
+
+
+def asset_files_digest() -> str:
+    """One sha256 over the names and sha256 of :func:`pool_mesh_files` (the asset files a build reads:
+    the labelling gripper, textures and hull meshes are generated by the code itself, and no file under
+    ``graspsr_lib/robot/assets`` is used by the build)."""
+    digest = hashlib.sha256()
+    for name, path in sorted(pool_mesh_files().items()):
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: pybullet_data mesh missing; expected the pool source {name} "
+                                    "(reinstall pybullet)")
+        digest.update(f"{name}\0{sha256_file(path)}\n".encode())
+    return digest.hexdigest()
+
+
+def dataset_key(params: RenderedDatasetParams) -> CacheKey:
+    """The cache key of the dataset of ``params``: kind :data:`DATASET_KIND`, entries
+    ``[DATASET_ENTRY]``, config ``asdict(params)``, files ``{"pybullet_data meshes": asset_files_digest()}``,
+    seeds ``{"seed": params.seed}``."""
+    return make_key(DATASET_KIND, entries=[DATASET_ENTRY], config=asdict(params),
+                    files={"pybullet_data meshes": asset_files_digest()}, seeds={"seed": params.seed})
 
 
 def rendered_dataset_root(params: RenderedDatasetParams) -> Path:
-    """Where the dataset of ``params`` lives once built (``paths.cache_dir()/rendered_cornell/<hash>``)."""
-    return paths.cache_dir() / "rendered_cornell" / params.cache_key()
+    """Where the dataset of ``params`` lives once built: its cache entry
+    ``paths.cache_dir()/rendered_dataset/<digest[:16]>`` (see :func:`dataset_key`)."""
+    return Cache().entry_dir(dataset_key(params))
 
 
 def clutter_root(root: Path) -> Path:
@@ -159,7 +199,7 @@ def clutter_root(root: Path) -> Path:
 
 def is_built(params: RenderedDatasetParams) -> bool:
     """Whether the dataset of ``params`` is complete in the cache."""
-    return (rendered_dataset_root(params) / "manifest.json").is_file()
+    return Cache().lookup(dataset_key(params)) is not None
 
 
 # ---------------------------------------------------------------- one scene
@@ -433,9 +473,30 @@ def _save_task(folder: Path, result: ObjectViews) -> None:
         "dropped_views": result.dropped_views,
         "views": [{"record": v.record, "seconds": v.seconds, "cpu_seconds": v.cpu_seconds} for v in result.views],
     }
-    tmp = folder / "result.json.tmp"
-    tmp.write_text(json.dumps(meta))
-    tmp.replace(folder / "result.json")
+    atomic_write_text(folder / "result.json", json.dumps(meta))
+
+
+def _task_done(folder: Path) -> bool:
+    """Whether ``folder`` holds a finished task: its ``result.json`` and every file of its views (an
+    assembly killed half-way may have moved some out; such a task is rendered again)."""
+    marker = Path(folder) / "result.json"
+    if not marker.is_file():
+        return False
+    try:
+        views = len(json.loads(marker.read_text())["views"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+    return all((Path(folder) / f"{k}{suffix}").is_file()
+               for k in range(views) for suffix in ("r.png", "d.tiff", "pos.npy", "neg.npy"))
+
+
+def _worker_started(builder_pid: int) -> None:
+    """Initializer of every rendering worker: end with the building process ``builder_pid`` (even after
+    its SIGKILL). A worker whose builder died while it was still starting (it is re-parented already,
+    so a watch of its current parent would watch the wrong process) ends at once."""
+    exit_with_parent()
+    if os.getppid() != builder_pid:
+        os._exit(ORPHAN_EXIT_STATUS)
 
 
 def _run_object_task(args: tuple[RenderedDatasetParams, objects.PoolObject, int, str]) -> None:
@@ -479,17 +540,6 @@ def _assemble(tasks: list[Path], out_root: Path) -> dict:
             "cpu_seconds": float(np.sum(cpu))}
 
 
-@contextlib.contextmanager
-def _lock(path: Path) -> Iterator[None]:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-
-
 def build_rendered_dataset(
     params: RenderedDatasetParams | None = None, *, workers: int = 2, progress: bool = True, force: bool = False
 ) -> Path:
@@ -498,6 +548,7 @@ def build_rendered_dataset(
     Args:
         params: default :meth:`RenderedDatasetParams.default`.
         workers: processes rendering objects in parallel (1 = in this process); results do not depend on it.
+            Each worker ends when this process dies (:func:`graspsr_lib.common.lifeline.exit_with_parent`).
         progress: show a tqdm bar (one update per finished task, at most every 10 s).
         force: rebuild even when a complete copy is cached.
 
@@ -505,62 +556,68 @@ def build_rendered_dataset(
         RenderedDatasetError: a render or physics failure (names the object and seed).
     """
     params = params or RenderedDatasetParams.default()
-    root = rendered_dataset_root(params)
-    with _lock(root.with_suffix(".lock")):
-        if (root / "manifest.json").is_file() and not force:
-            return root
-        if root.exists():
-            shutil.rmtree(root)
-        partial = root.with_suffix(".partial")
-        work = partial / "work"
-        started = time.perf_counter()
-        pool = objects.dataset_pool(params.n_objects, params.seed)
-        object_tasks = [(params, obj, n, str(work / f"object_{obj.object_id:04d}"))
-                        for obj, n in zip(pool, params.views_per_object())]
-        clutter_tasks = [(params, pool, i, str(work / f"clutter_{i:04d}")) for i in range(params.n_clutter_images)]
-        todo = [(_run_object_task, t) for t in object_tasks] + [(_run_clutter_task, t) for t in clutter_tasks]
-        pending = [(fn, t) for fn, t in todo if not (Path(t[3]) / "result.json").is_file()]
-        bar = tqdm(total=len(todo), initial=len(todo) - len(pending), desc="rendered Cornell dataset",
-                   disable=not progress, mininterval=10.0, unit="task")
-        try:
-            if workers <= 1 or len(pending) <= 1:
-                for fn, task in pending:
-                    fn(task)
-                    bar.update()
-            else:
-                with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as executor:
-                    futures = [executor.submit(fn, task) for fn, task in pending]
-                    for future in futures:
-                        future.result()
-                        bar.update()
-        finally:
-            bar.close()
-        single = _assemble([Path(t[3]) for t in object_tasks], partial)
-        clutter = _assemble([Path(t[3]) for t in clutter_tasks], clutter_root(partial)) \
-            if clutter_tasks else {"images": 0, "excluded": [], "dropped_views": [], "seconds_per_image": math.nan,
-                                   "cpu_seconds_per_image": math.nan, "cpu_seconds": 0.0}
-        shutil.rmtree(work)
-        elapsed = time.perf_counter() - started
-        manifest = {
-            "version": DATASET_VERSION, "cache_key": params.cache_key(), "params": asdict(params),
-            "objects": params.n_objects - len(single["excluded"]), "images": single["images"],
-            "clutter_images": clutter["images"], "excluded_objects": single["excluded"],
-            "dropped_views": single["dropped_views"] + clutter["dropped_views"],
-            "seconds_per_image_one_core": single["seconds_per_image"],
-            "seconds_per_clutter_image_one_core": clutter["seconds_per_image"],
-            "cpu_seconds_per_image": single["cpu_seconds_per_image"],
-            "cpu_seconds_per_clutter_image": clutter["cpu_seconds_per_image"],
-            "cpu_seconds_kept_views": single["cpu_seconds"] + clutter["cpu_seconds"],
-            "build_seconds_wall": elapsed, "workers": workers,
-        }
-        (partial / "manifest.json").write_text(json.dumps(manifest, indent=2, default=float) + "\n")
-        os.replace(partial, root)
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"build_rendered_dataset: workers = {workers!r}; expected a positive integer")
+    cache = Cache()
+    key = dataset_key(params)
+    if force:
+        with cache.lock(key):
+            if cache.lookup(key) is not None:
+                shutil.rmtree(cache.entry_dir(key))
+    root, _ = cache.get_or_build(key, lambda staged, work: _build(params, key, staged, work, workers, progress))
     return root
+
+
+def _build(params: RenderedDatasetParams, key: CacheKey, staged: Path, work: Path, workers: int,
+           progress: bool) -> None:
+    """Render every task not finished in ``work`` yet, then assemble the dataset into ``staged``."""
+    started = time.perf_counter()
+    pool = objects.dataset_pool(params.n_objects, params.seed)
+    tasks = work / "tasks"
+    object_tasks = [(params, obj, n, str(tasks / f"object_{obj.object_id:04d}"))
+                    for obj, n in zip(pool, params.views_per_object())]
+    clutter_tasks = [(params, pool, i, str(tasks / f"clutter_{i:04d}")) for i in range(params.n_clutter_images)]
+    todo = [(_run_object_task, t) for t in object_tasks] + [(_run_clutter_task, t) for t in clutter_tasks]
+    pending = [(fn, t) for fn, t in todo if not _task_done(Path(t[3]))]
+    bar = tqdm(total=len(todo), initial=len(todo) - len(pending), desc="rendered Cornell dataset",
+               disable=not progress, mininterval=10.0, unit="task")
+    try:
+        if workers <= 1 or len(pending) <= 1:
+            for fn, task in pending:
+                fn(task)
+                bar.update()
+        else:
+            with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
+                                     initializer=_worker_started, initargs=(os.getpid(),)) as executor:
+                futures = [executor.submit(fn, task) for fn, task in pending]
+                for future in futures:
+                    future.result()
+                    bar.update()
+    finally:
+        bar.close()
+    single = _assemble([Path(t[3]) for t in object_tasks], staged)
+    clutter = _assemble([Path(t[3]) for t in clutter_tasks], clutter_root(staged)) \
+        if clutter_tasks else {"images": 0, "excluded": [], "dropped_views": [], "seconds_per_image": math.nan,
+                               "cpu_seconds_per_image": math.nan, "cpu_seconds": 0.0}
+    elapsed = time.perf_counter() - started
+    manifest = {
+        "cache_kind": key.kind, "cache_key": key.short, "cache_digest": key.digest, "params": asdict(params),
+        "objects": params.n_objects - len(single["excluded"]), "images": single["images"],
+        "clutter_images": clutter["images"], "excluded_objects": single["excluded"],
+        "dropped_views": single["dropped_views"] + clutter["dropped_views"],
+        "seconds_per_image_one_core": single["seconds_per_image"],
+        "seconds_per_clutter_image_one_core": clutter["seconds_per_image"],
+        "cpu_seconds_per_image": single["cpu_seconds_per_image"],
+        "cpu_seconds_per_clutter_image": clutter["cpu_seconds_per_image"],
+        "cpu_seconds_kept_views": single["cpu_seconds"] + clutter["cpu_seconds"],
+        "build_seconds_wall": elapsed, "workers": workers,
+    }
+    atomic_write_text(staged / MANIFEST_FILE, json.dumps(manifest, indent=2, default=float) + "\n")
 
 
 def read_manifest(root: Path) -> dict:
     """The ``manifest.json`` of a built dataset."""
-    path = Path(root) / "manifest.json"
+    path = Path(root) / MANIFEST_FILE
     if not path.is_file():
         raise FileNotFoundError(f"{path} missing: {root} is not a complete rendered dataset")
     return json.loads(path.read_text())

@@ -10,8 +10,6 @@ named by the hash of its pixels.
 from __future__ import annotations
 
 import hashlib
-import os
-import tempfile
 from collections.abc import Sequence
 from functools import lru_cache
 from pathlib import Path
@@ -22,6 +20,7 @@ import pybullet as p
 import pybullet_data
 
 from graspsr_lib import paths
+from graspsr_lib.common.atomic import atomic_write_bytes
 
 TIME_STEP_S = 1.0 / 240.0
 GRAVITY_M_S2 = 9.81
@@ -152,10 +151,10 @@ def load_texture(client: int, image: np.ndarray) -> int:
 
 
 def _write_png_atomic(path: Path, image: np.ndarray) -> None:
-    handle, tmp = tempfile.mkstemp(suffix=".png", dir=path.parent)
-    os.close(handle)
-    cv2.imwrite(tmp, cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
-    os.replace(tmp, path)
+    ok, encoded = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise SceneError(f"could not encode texture {path} as PNG (image {image.shape}, {image.dtype})")
+    atomic_write_bytes(path, encoded.tobytes())
 
 
 def random_light_colour(rng: np.random.Generator) -> tuple[float, float, float]:

@@ -1,11 +1,15 @@
 """Execute notebooks with papermill into a staging folder; publish results only on success.
 
-Layout under ``results/<profile>/``:
+Layout under ``<results-dir>/<results name>/``:
 
 * ``<notebook>/``: tables, figures, provenance, ``manifest.json`` (replaced as a whole on success);
 * ``notebooks/<notebook>.ipynb``: the executed copy of the last successful run;
 * ``failed/<notebook>.ipynb``: the executed copy of a failed run (the failure report);
-* ``.staging/``: work in progress, never read by anything else.
+* ``.staging/<notebook>.<pid>/``: work in progress of one run, never read by anything else;
+* ``.locks/<notebook>.lock``: held by the one run of that notebook (a second run is refused at once,
+  naming the holder's pid; the lock dies with its process, however it dies).
+
+papermill and nbformat are imported inside the functions that run notebooks (they are slow to import).
 """
 from __future__ import annotations
 
@@ -14,22 +18,21 @@ import os
 import shutil
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import nbformat
-import papermill
-from papermill.exceptions import PapermillExecutionError
-
 from graspsr_lib import paths
 from graspsr_lib.common.atomic import atomic_write_text, recover_folder, replace_folder
+from graspsr_lib.common.locks import file_lock
 from graspsr_lib.paths import display_path
-from graspsr_lib.common.provenance import git_state, machine, package_versions
-from graspsr_lib.report.run import MANIFEST_FILE, RUN_FILE
 from graspsr_lib.runner.notebooks import NotebookError, NotebookSpec
 from graspsr_lib.runner.profiles import Profile, resolve_parameters
 
+LOCKS_FOLDER = ".locks"
+STAGING_FOLDER = ".staging"
 KERNEL_NAME = "python3"
 KERNEL_START_TIMEOUT_S = 300
 
@@ -84,6 +87,8 @@ def prepare(spec: NotebookSpec, profile: Profile, overrides: dict[str, Any]) -> 
 
 
 def _error_text(exc: BaseException) -> str:
+    from papermill.exceptions import PapermillExecutionError
+
     if isinstance(exc, PapermillExecutionError):
         return f"cell {exc.cell_index} (execution count {exc.exec_count}): {exc.ename}: {exc.evalue}"
     return f"{type(exc).__name__}: {exc}"
@@ -91,6 +96,8 @@ def _error_text(exc: BaseException) -> str:
 
 def _publish_executed(executed: Path, destination: Path) -> None:
     """Move an executed notebook to ``destination`` with papermill's paths made repository-relative."""
+    import nbformat
+
     notebook = nbformat.read(executed, as_version=4)
     meta = notebook.metadata.get("papermill", {})
     for key in ("input_path", "output_path"):
@@ -100,29 +107,86 @@ def _publish_executed(executed: Path, destination: Path) -> None:
     executed.unlink()
 
 
+def notebook_lock_path(profile_dir: Path, notebook: str) -> Path:
+    """``<profile_dir>/.locks/<notebook>.lock``: the lock one run of ``notebook`` holds."""
+    return profile_dir / LOCKS_FOLDER / f"{notebook}.lock"
+
+
+def _clear_staging(profile_dir: Path, notebook: str) -> None:
+    """Remove what killed runs of ``notebook`` left in ``.staging`` (call only while holding its lock)."""
+    staging_root = profile_dir / STAGING_FOLDER
+    for leftover in staging_root.glob(f"{notebook}.*"):
+        if leftover.is_dir() and not leftover.is_symlink():
+            shutil.rmtree(leftover, ignore_errors=True)
+        else:
+            leftover.unlink(missing_ok=True)
+
+
+@contextmanager
+def notebook_locks(profile_dir: Path, notebooks: list[str]) -> Iterator[None]:
+    """Hold the locks of ``notebooks`` in ``profile_dir`` (taken in order, none waited for).
+
+    Raises :class:`graspsr_lib.common.locks.LockHeld` naming the notebook, the results folder and the
+    holder's pid when another run holds one (the locks already taken are released).
+    """
+    with ExitStack() as stack:
+        for notebook in notebooks:
+            stack.enter_context(file_lock(notebook_lock_path(profile_dir, notebook), wait=False,
+                                          what=f"notebook {notebook} in results folder {profile_dir}"))
+        yield
+
+
+def results_folder(results_root: Path, results_name: str) -> Path:
+    """``<results_root>/<results_name>``; a file in either place is a :class:`NotebookError`."""
+    for folder in (Path(results_root), Path(results_root) / results_name):
+        if folder.exists() and not folder.is_dir():
+            raise NotebookError(f"results folder {folder} is a file, not a folder")
+    return Path(results_root) / results_name
+
+
 def run_notebook(spec: NotebookSpec, profile: Profile, user_parameters: dict[str, Any], roles: DataRoles,
                  *, results_root: Path = paths.RESULTS_DIR, dry_run: bool = False,
-                 results_name: str | None = None, progress_bar: bool | None = None) -> RunResult:
-    """Execute ``spec`` with validated ``user_parameters``; publish to ``results/<profile>/`` on success.
+                 results_name: str | None = None, progress_bar: bool | None = None,
+                 lock: bool = True) -> RunResult:
+    """Execute ``spec`` with validated ``user_parameters``; publish to ``<results_root>/<name>/`` on success.
 
     ``results_name`` (default: the profile name, ``<profile>-dry`` for a dry run) names the results folder.
+    The whole run holds the notebook's lock (:func:`notebook_lock_path`; ``lock=False`` when the caller
+    already holds it through :func:`notebook_locks`); when another run holds it,
+    :class:`graspsr_lib.common.locks.LockHeld` is raised before anything is touched.
     """
     name = results_name or (f"{profile.name}-dry" if dry_run else profile.name)
-    profile_dir = results_root / name
+    profile_dir = results_folder(results_root, name)
+    if not lock:
+        return _run_locked(spec, profile, user_parameters, roles, profile_dir, dry_run, progress_bar)
+    with notebook_locks(profile_dir, [spec.name]):
+        return _run_locked(spec, profile, user_parameters, roles, profile_dir, dry_run, progress_bar)
+
+
+def _run_locked(spec: NotebookSpec, profile: Profile, user_parameters: dict[str, Any], roles: DataRoles,
+                profile_dir: Path, dry_run: bool, progress_bar: bool | None) -> RunResult:
+    import papermill
+
+    from graspsr_lib.common.provenance import git_state, machine, package_versions
+    from graspsr_lib.report.build import FAILED_FOLDER
+    from graspsr_lib.report.run import MANIFEST_FILE, RUN_FILE
+
     recover_folder(profile_dir / spec.name)
-    staging = profile_dir / ".staging" / spec.name
-    if staging.exists():
-        shutil.rmtree(staging)
+    _clear_staging(profile_dir, spec.name)
+    staging = profile_dir / STAGING_FOLDER / f"{spec.name}.{os.getpid()}"
     staging.mkdir(parents=True)
-    failed_copy = profile_dir / "failed" / f"{spec.name}.ipynb"
+    failed_copy = profile_dir / FAILED_FOLDER / f"{spec.name}.ipynb"
     failed_copy.unlink(missing_ok=True)
-    # Paths go to the kernel as the repository shows them (the kernel's working directory is the
-    # repository root), so executed notebooks and provenance hold no machine-specific paths.
-    parameters = {**user_parameters, "profile": profile.name, "output_dir": display_path(staging),
-                  "data_dir": display_path(roles.data_dir),
-                  "reference_dir": display_path(roles.reference_dir) if roles.reference_dir else "",
+    # Paths go to the kernel relative to the repository root (its working directory) where they can be,
+    # so that executed notebooks of the default folders hold no machine-specific paths; run.json holds
+    # only display paths (repository-relative, ``cache:...`` or ``<outside>/<name>``).
+    parameters = {**user_parameters, "profile": profile.name, "output_dir": paths.kernel_path(staging),
+                  "data_dir": paths.kernel_path(roles.data_dir),
+                  "reference_dir": paths.kernel_path(roles.reference_dir) if roles.reference_dir else "",
                   "dry_run": dry_run}
-    recorded = {**parameters, "output_dir": display_path(profile_dir / spec.name)}
+    recorded = {**parameters, "output_dir": display_path(profile_dir / spec.name),
+                "data_dir": display_path(roles.data_dir),
+                "reference_dir": display_path(roles.reference_dir) if roles.reference_dir else ""}
     atomic_write_text(staging / RUN_FILE, json.dumps({
         "notebook": spec.name, "profile": profile.name, "dry_run": dry_run,
         "parameters": recorded, "data_roles": roles.as_record()}, indent=2, sort_keys=True) + "\n")
@@ -152,7 +216,7 @@ def run_notebook(spec: NotebookSpec, profile: Profile, user_parameters: dict[str
         "git": git_state(), "packages": package_versions(), "machine": machine()},
         indent=2, sort_keys=True) + "\n")
     (staging / RUN_FILE).unlink()
-    executed_kept = staging.with_name(f"{spec.name}.executed.ipynb")
+    executed_kept = staging.with_name(f"{staging.name}.executed.ipynb")
     os.replace(executed, executed_kept)
     target = profile_dir / spec.name
     replace_folder(staging, target)

@@ -18,11 +18,15 @@ Benchmark sets (Set5, Set14, B100, Urban100) in the layout of the common test-se
     Set5/LR_bicubic/X4/babyx4.png
 
 Reading rules (:func:`read_image`): pixels as stored (no EXIF rotation, no colour management, as
-MATLAB's ``imread``); 8-bit only; see the function for grey, alpha, palette and 16-bit images.
+MATLAB's ``imread``); 8-bit only; see the function for grey, alpha, palette and 16-bit images. An empty,
+truncated or corrupt file is refused naming the file (:class:`ImageReadError`), and so is an image too
+small for its use (:class:`ImageTooSmallError`: ``min_size`` of :func:`read_image`, the scale and
+patch checks of :func:`read_pair`), with its size and the size expected.
 """
 from __future__ import annotations
 
 import re
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Sequence
@@ -68,6 +72,14 @@ DIV2K_LAYOUT = (
 _BENCHMARK_HELP = "expected <set>/HR/baby.png and <set>/LR_bicubic/X4/babyx4.png"
 
 
+class ImageReadError(ValueError):
+    """An image file is empty, truncated, corrupt or not an image (the message names the file)."""
+
+
+class ImageTooSmallError(ValueError):
+    """An image is smaller than its use needs (the message names the file, its size and the size expected)."""
+
+
 @dataclass(frozen=True)
 class SRPair:
     """One HR image and its LR input(s): ``lr_paths`` has one path, or several for NTIRE 2018 wild."""
@@ -79,7 +91,8 @@ class SRPair:
     aligned: bool = True
 
 
-def read_image(path: str | Path, *, keep_grey: bool = False) -> np.ndarray:
+def read_image(path: str | Path, *, keep_grey: bool = False, min_size: int | tuple[int, int] = 0,
+               needed_for: str = "") -> np.ndarray:
     """Read an 8-bit image as uint8 ``(H, W, 3)`` RGB.
 
     Rules, by stored mode:
@@ -92,22 +105,79 @@ def read_image(path: str | Path, *, keep_grey: bool = False) -> np.ndarray:
     * 16-bit or float (``I;16``, ``I``, ``F``, 48-bit RGB PNG): refused; the SR protocols are 8-bit and
       Pillow would silently drop the low byte of 48-bit PNGs. Convert explicitly beforehand.
     * anything else (CMYK, multi-frame, premultiplied alpha): refused.
+
+    ``min_size``: the smallest accepted ``(height, width)`` in pixels (an int for both sides; 0: any);
+    ``needed_for`` says why, for the message (e.g. ``"x8 training (the pyramid's multiple)"``).
+
+    Raises:
+        FileNotFoundError: no such file.
+        ImageReadError: an empty, truncated or corrupt file, or not an image (the file named).
+        ImageTooSmallError: smaller than ``min_size`` (the file, its size and the size expected named).
+        ValueError: an unsupported mode (see above), naming the file.
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"image {path} does not exist")
+    if path.stat().st_size == 0:
+        raise ImageReadError(f"image {path}: empty file (0 bytes); expected an 8-bit image file (PNG, JPEG, ...)")
     try:
         with Image.open(path) as image:
             _refuse_unsupported(image, path)
-            return _to_array(image, path, keep_grey)
+            image.load()  # decodes now, so that a truncated or corrupt file fails here, named
+            if image.format == "PNG":
+                _check_png_end(path)
+            array = _to_array(image, path, keep_grey)
     except UnidentifiedImageError as error:
-        raise ValueError(f"image {path}: not a readable image file ({error})") from None
+        raise ImageReadError(f"image {path}: not a readable image file ({error})") from None
+    except (OSError, SyntaxError, EOFError, zlib.error) as error:
+        raise ImageReadError(f"image {path}: truncated or corrupt image file ({type(error).__name__}: {error}); "
+                             "expected a complete 8-bit image file") from None
+    check_min_size(array.shape[:2], path, min_size, needed_for)
+    return array
+
+
+def check_min_size(shape: tuple[int, ...], path: str | Path, min_size: int | tuple[int, int],
+                   needed_for: str = "") -> None:
+    """Raise :class:`ImageTooSmallError` unless ``shape[:2] = (H, W)`` is at least ``min_size``
+    (``(min_h, min_w)``, or an int for both); the message names ``path``, both sizes and ``needed_for``."""
+    min_h, min_w = (min_size, min_size) if isinstance(min_size, int) else (int(min_size[0]), int(min_size[1]))
+    height, width = int(shape[0]), int(shape[1])
+    if height < min_h or width < min_w:
+        why = f" for {needed_for}" if needed_for else ""
+        raise ImageTooSmallError(f"image {path} is {width}x{height} px (width x height); expected at least "
+                                 f"{min_w}x{min_h} px{why}")
 
 
 def read_benchmark_image(path: str | Path) -> np.ndarray:
     """A benchmark-set image for scoring: uint8 ``(H, W, 3)``, or ``(H, W)`` for a grey image so that the
     benchmarks' grey convention holds (the grey level itself is Y, not the 16-235 conversion of grey RGB)."""
     return read_image(path, keep_grey=True)
+
+
+def read_pair(pair: SRPair, *, patch: int = 0, keep_grey: bool = False) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """The HR image and the LR image(s) of ``pair``, sizes checked, each as :func:`read_image` returns it.
+
+    Checks, each naming the file, its size and what was expected: the HR image holds at least one LR
+    pixel per side (``scale x scale`` px); every LR image holds a ``patch x patch`` training patch (LR
+    pixels, ``patch = 0``: no patch check); for a pixel-aligned pair every LR image is exactly
+    ``floor(HR / scale)`` per side (the HR cropped to a multiple of the scale, keeping its top-left corner).
+
+    Raises:
+        ImageReadError, ImageTooSmallError, ValueError: see above and :func:`read_image`.
+    """
+    scale = int(pair.scale)
+    hr = read_image(pair.hr_path, keep_grey=keep_grey, min_size=scale, needed_for=f"x{scale} (one LR pixel)")
+    lrs = []
+    for lr_path in pair.lr_paths:
+        lr = read_image(lr_path, keep_grey=keep_grey, min_size=max(int(patch), 1),
+                        needed_for=f"a {patch}x{patch} LR training patch" if patch else "an LR image")
+        expected = (hr.shape[0] // scale, hr.shape[1] // scale)
+        if pair.aligned and lr.shape[:2] != expected:
+            raise ValueError(f"LR image {lr_path} is {lr.shape[1]}x{lr.shape[0]} px; expected {expected[1]}x"
+                             f"{expected[0]} px, 1/{scale} of its HR image {pair.hr_path} "
+                             f"({hr.shape[1]}x{hr.shape[0]} px)")
+        lrs.append(lr)
+    return hr, tuple(lrs)
 
 
 def find_div2k_root(data_dir: str | Path) -> Path | None:
@@ -246,6 +316,18 @@ def _degradation(name: str) -> DegradationLayout:
         raise ValueError(
             f"unknown DIV2K degradation {name!r}; expected one of {sorted(DIV2K_DEGRADATIONS)}"
         ) from None
+
+
+_PNG_END_CHUNK = b"IEND\xaeB`\x82"
+
+
+def _check_png_end(path: Path) -> None:
+    """Refuse a PNG without its final ``IEND`` chunk (cut after the pixel data, which Pillow accepts)."""
+    size = path.stat().st_size
+    with open(path, "rb") as handle:
+        handle.seek(max(0, size - 1024))
+        if _PNG_END_CHUNK not in handle.read():
+            raise OSError(f"no IEND chunk at the end of the file ({size} bytes): the PNG is truncated")
 
 
 def _refuse_unsupported(image: Image.Image, path: Path) -> None:

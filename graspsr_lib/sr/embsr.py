@@ -1,6 +1,7 @@
 """EMBSR, the efficient module based SR network of thesis Section 3.2.1 and Fig 3.1.
 
-Modules (each one network, trained by :mod:`graspsr_lib.sr.training` and cached by fingerprint):
+Modules (each one network, trained by :mod:`graspsr_lib.sr.training` and cached by its key, whose data
+fingerprint (:func:`recipe_fingerprint`) names how its pairs are made here and the code that makes them):
 
 * **Track 1 (x8 bicubic)**: three x2 SR modules (EDSR-PP by default), each trained for its own step of
   the bicubic pyramid of the HR image, ``x8 -> x4`` (``sr8to4``), ``x4 -> x2`` (``sr4to2``) and
@@ -42,6 +43,7 @@ from typing import Any, Literal
 import numpy as np
 import torch
 
+from graspsr_lib.common.fingerprint import code_fingerprint
 from graspsr_lib.sr.datasets import div2k_pairs, read_image
 from graspsr_lib.sr.degradations import TRACK_SETTINGS, DegradationParams, degrade_image
 from graspsr_lib.sr.patches import ImagePair
@@ -50,8 +52,10 @@ from graspsr_lib.sr.registration import DEFAULT_MAX_SHIFT_PX, register
 from graspsr_lib.sr.tiling import upscale_image
 from graspsr_lib.sr.training import TrainConfig, TrainedModule, cached_module, fine_tune
 
-DATA_VERSION = "graspsr.sr.embsr/1"
-"""Part of every data fingerprint made here: change it when a change of this module changes the pairs."""
+RECIPE_ENTRY = "graspsr_lib.sr.embsr"
+"""The module whose code fingerprint (its import closure: pyramid, degradations, registration, tiling, the
+producers' training) enters every data fingerprint made here, so that a change of how pairs are made
+changes the keys of the modules trained on them (no hand-bumped version)."""
 
 TRACK1_STEPS: dict[str, tuple[int, int]] = {"sr8to4": (8, 4), "sr4to2": (4, 2), "sr2to1": (2, 1)}
 """Track-1 module name -> (input scale, output scale) relative to HR."""
@@ -175,8 +179,9 @@ def images_fingerprint(images: Mapping[str, np.ndarray]) -> str:
 
 
 def recipe_fingerprint(**parts: Any) -> str:
-    """Hex sha256 of the canonical JSON of ``parts`` and :data:`DATA_VERSION`: a data fingerprint."""
-    payload = {"version": DATA_VERSION, **parts}
+    """Hex sha256 of the canonical JSON of ``parts`` and the code fingerprint of :data:`RECIPE_ENTRY`:
+    a data fingerprint (``parts`` name the recipe and the fingerprints of its inputs)."""
+    payload = {"code": code_fingerprint([RECIPE_ENTRY]), **parts}
     return hashlib.sha256(json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 

@@ -63,7 +63,8 @@ from graspsr_lib.sr.patches import ImagePair
 from graspsr_lib.sr.protocol import Rounding, bicubic_baseline, bicubic_downscale, modcrop
 from graspsr_lib.sr.registration import register
 from graspsr_lib.sr.resize import imresize
-from graspsr_lib.sr.training import TrainConfig, TrainedModule, cached_module
+from graspsr_lib.common.cache import KEY_FILE
+from graspsr_lib.sr.training import MODULE_FILE, MODULE_KIND, TrainConfig, TrainedModule, cached_module
 
 SCALES: tuple[int, ...] = (2, 4, 8)
 """Scales of Table 3.1."""
@@ -75,7 +76,7 @@ DENOISER_SHAVE_PX = 6
 """Table 3.2 (x4 domain): border pixels left out after the registration margin is cropped."""
 
 PUBLISHED_SET5_BICUBIC = {2: (33.66, 0.9299), 3: (30.39, 0.8682), 4: (28.42, 0.8104)}
-"""Published Set5 bicubic PSNR (dB) and SSIM, Y channel, shave = scale (../shared/notes/protocols.md)."""
+"""Published Set5 bicubic PSNR (dB) and SSIM, Y channel, shave = scale (docs/protocols.md)."""
 
 DENOISER_METHODS: dict[str, tuple[str, bool]] = {
     "DnCNN": ("dncnn", False),
@@ -269,7 +270,8 @@ def load_sr_data(
     check_disjoint(train, evaluation)
     if train_crop_px or eval_crop_px:
         description += f"; centred crops of {train_crop_px or 'full'} (train) and {eval_crop_px or 'full'} px (eval)"
-    return SRData(kind, description, root, _image_set(train, train_crop_px), _image_set(evaluation, eval_crop_px),
+    return SRData(kind, description, root, _image_set(train, train_crop_px),
+                  _image_set(evaluation, eval_crop_px, MIN_EVAL_SIDE_PX, "evaluation"),
                   train, evaluation, root, bool(train_crop_px or eval_crop_px))
 
 
@@ -571,7 +573,7 @@ def table_3_1(ours: pd.DataFrame) -> pd.DataFrame:
     """Our mean PSNR per (scale, method) beside the thesis's Table 3.1.
 
     The thesis's "EDSR" column is put beside our EDSR+ (self-ensembled EDSR): it is likely EDSR+
-    (``../shared/notes/protocols.md``); our single-pass EDSR and EDSR-PP rows have no thesis value.
+    (``docs/protocols.md``); our single-pass EDSR and EDSR-PP rows have no thesis value.
     """
     thesis = thesis_table("table_3_1")
     thesis["method"] = thesis["method"].replace({"EDSR": "EDSR+"})
@@ -742,10 +744,21 @@ def module_table(modules: Mapping[str, TrainedModule], cached_before: set[str], 
 
 
 def cached_fingerprints(cache_root: Path) -> set[str]:
-    """Fingerprints of the finished modules under ``cache_root``."""
-    if not cache_root.is_dir():
+    """Fingerprints (full key digests) of the finished modules in the module cache at ``cache_root``
+    (the ``cache_root`` of :func:`graspsr_lib.sr.training.cached_module`): the digests recorded in the
+    ``key.json`` of every complete entry ``<cache_root>/sr_module/<digest[:16]>/``."""
+    folder = Path(cache_root) / MODULE_KIND
+    if not folder.is_dir():
         return set()
-    return {p.name for p in cache_root.iterdir() if (p / "module.json").is_file()}
+    found = set()
+    for key_file in folder.glob(f"[!.]*/{KEY_FILE}"):
+        try:
+            digest = json.loads(key_file.read_text()).get("digest")
+        except (OSError, json.JSONDecodeError):
+            continue
+        if isinstance(digest, str) and (key_file.parent / MODULE_FILE).is_file():
+            found.add(digest)
+    return found
 
 
 def comparison_figure(rows: Sequence[tuple[str, Sequence[tuple[str, np.ndarray, float | None]]]], *,
@@ -885,10 +898,19 @@ def _first(paths: list[Path], n: int) -> list[Path]:
     return chosen
 
 
-def _image_set(files: Mapping[str, Path], crop_px: int) -> ImageSet:
+MIN_TRAIN_SIDE_PX = 8
+"""Smallest side of a training HR image: one LR pixel at x8 (the pyramid of the x8 chain)."""
+
+MIN_EVAL_SIDE_PX = 40
+"""Smallest side of an evaluation HR image: SSIM's 11-pixel window inside the x8 DIV2K shave of 14 px per
+border (39 px), as a multiple of 8."""
+
+
+def _image_set(files: Mapping[str, Path], crop_px: int, min_side: int = MIN_TRAIN_SIDE_PX,
+               role: str = "training") -> ImageSet:
     images = {}
     for name, path in files.items():
-        image = read_image(path)
+        image = read_image(path, min_size=min_side, needed_for=f"{role} images of the x2/x4/x8 experiments")
         if crop_px:
             top, left, side = centre_crop_box(image.shape, crop_px, 8)
             image = np.ascontiguousarray(image[top:top + side, left:left + side])

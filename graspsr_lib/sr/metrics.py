@@ -1,6 +1,6 @@
 """PSNR and SSIM with the protocol as explicit arguments (channel, shave, data range).
 
-Conventions (see ``../shared/notes/protocols.md``, "Super-resolution"):
+Conventions (see ``docs/protocols.md``, "Super-resolution"):
 
 * Inputs are expected already quantised to 8 bit (integers in [0, 255], any integer or float dtype):
   SR outputs are clipped and rounded before the metric. Use :func:`quantize_8bit` to do it; the

@@ -1,6 +1,6 @@
 """The benchmark routes behind the published bicubic numbers, as callable functions.
 
-Two routes, each with its own published values (``../shared/notes/protocols.md``):
+Two routes, each with its own published values (``docs/protocols.md``):
 
 * :func:`bicubic_baseline`, the classic route: crop HR to a multiple of the scale, take Y, MATLAB
   bicubic down by 1/scale and up by scale in float, round to 8 bit, compare with the rounded Y of HR

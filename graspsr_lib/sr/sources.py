@@ -7,7 +7,6 @@ from typing import Any, Literal
 
 import numpy as np
 
-from graspsr_lib.paths import display_path
 from graspsr_lib.sr.datasets import DIV2K_LAYOUT, benchmark_hr_paths, find_div2k_root, read_image
 from graspsr_lib.sr.embedded import EMBEDDED_PHOTOS, embedded_names
 
@@ -38,7 +37,7 @@ def photo_source(data_dir: Path | None, *, split: Literal["train", "valid"] = "v
     """DIV2K ``DIV2K_<split>_HR`` under ``data_dir`` when present, else the embedded colour photographs."""
     root = find_div2k_root(data_dir) if data_dir is not None and data_dir.is_dir() else None
     if root is None and data_dir is not None and any((data_dir / n).is_dir() for n in ("DIV2K", "div2k")):
-        raise FileNotFoundError(f"{display_path(data_dir)}/DIV2K exists but holds no DIV2K_* folder: {DIV2K_LAYOUT}")
+        raise FileNotFoundError(f"{data_dir}/DIV2K exists but holds no DIV2K_* folder: {DIV2K_LAYOUT}")
     hr_folder = root / f"DIV2K_{split}_HR" if root is not None else None
     if hr_folder is not None and hr_folder.is_dir() and any(hr_folder.glob("*.png")):
         images = {p.stem: p for p in sorted(hr_folder.glob("*.png"))}

@@ -7,31 +7,33 @@ code counts an "epoch" as 1000 batches (:data:`ITERATIONS_PER_EPOCH`), so the de
 (betas 0.9/0.999, eps 1e-8) and L1 loss follow EDSR, on which the modules build.
 
 Checkpoints (``checkpoint.pt`` in the work folder: model, optimizer, torch and numpy random states,
-iteration, loss history) are replaced atomically every ``checkpoint_every`` iterations and at the end;
-:func:`train_module` resumes from one when present. All randomness of a run is the seeded weight
+iteration, loss history; a :mod:`graspsr_lib.common.checkpoints` file of kind :data:`CHECKPOINT_KIND`,
+read with ``weights_only=True``) are replaced atomically every ``checkpoint_every`` iterations and at the
+end; :func:`train_module` resumes from one when present. All randomness of a run is the seeded weight
 initialisation and the seeded :class:`numpy.random.Generator` of the patch sampler, so on CPU a run
 interrupted and resumed ends with exactly the weights of an uninterrupted one (same machine and thread
 count). Training runs with ``torch.use_deterministic_algorithms(True)`` (restored afterwards); on CUDA
 with ``warn_only=True``, because some backward kernels used by EDSR-PP (adaptive pooling, bilinear
 upsampling) have no deterministic CUDA version, so exact resume is only promised on CPU.
 
-:func:`cached_module` and :func:`fine_tune` keep finished modules under
-``paths.cache_dir()/sr_modules/<fingerprint>/`` (``weights.pt``, ``config.json``, ``history.csv``,
-``module.json``); the fingerprint hashes the configuration, the training data, the parent module (for
-fine-tuning) and :data:`CODE_VERSION`.
+:func:`cached_module` and :func:`fine_tune` keep finished modules in the model cache
+(:mod:`graspsr_lib.common.cache`) rooted at ``cache_root`` (default ``paths.cache_dir()/sr_modules``), in
+``<cache_root>/sr_module/<digest[:16]>/`` (``weights.pt``, ``config.json``, ``history.csv``,
+``module.json``, ``key.json``). The key (:func:`module_key`) hashes the configuration (less
+:data:`EXECUTION_FIELDS`), the training data's fingerprint, the parent module's key (fine-tuning, the
+recycling of thesis Fig. 3.1), the seed, the numerics packages' versions and the code fingerprint of
+this module's import closure (networks, patches): a change of the training code makes new keys, never a
+stale module. A module's ``fingerprint`` is its key's full sha256 digest.
 """
 from __future__ import annotations
 
 import contextlib
 import csv
 import dataclasses
-import hashlib
 import inspect
 import io
 import json
-import os
 import shutil
-import tempfile
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -47,12 +49,20 @@ from tqdm import tqdm
 
 from graspsr_lib import paths
 from graspsr_lib.common import provenance
-from graspsr_lib.common.atomic import atomic_write_text, replace_folder
+from graspsr_lib.common.atomic import atomic_write_text, atomic_write_with, replace_folder
+from graspsr_lib.common.cache import DIGEST_CHARS, KEY_FILE, Cache, CacheKey, make_key
+from graspsr_lib.common.checkpoints import CheckpointError, load_checkpoint, safe_load, save_checkpoint
 from graspsr_lib.sr.networks import NETWORKS, build_network, count_parameters
 from graspsr_lib.sr.patches import DEFAULT_PATCH, ImagePair, PatchSampler, pairs_fingerprint
 
-CODE_VERSION = "graspsr.sr.training/1"
-"""Part of every fingerprint: change it when a change of this module changes the trained weights."""
+MODULE_KIND = "sr_module"
+"""Cache kind of a trained SR module (also recorded as ``kind`` in its ``module.json``)."""
+TRAINING_ENTRY = "graspsr_lib.sr.training"
+"""The module whose import closure (networks, patches, ...) is the code fingerprint of every SR module."""
+CHECKPOINT_KIND = "sr_module_resume"
+"""``kind`` of the resumable training checkpoint (:mod:`graspsr_lib.common.checkpoints`)."""
+DEFAULT_CACHE_FOLDER = "sr_modules"
+"""``cache_root`` defaults to ``paths.cache_dir()/sr_modules``."""
 
 ITERATIONS_PER_EPOCH = 1000
 """Batches per "epoch" in the authors' code; the thesis's epoch counts are in these units."""
@@ -153,15 +163,34 @@ class TrainConfig:
             converted["betas"] = tuple(converted["betas"])
         return cls(**converted)
 
+    def identity(self) -> dict[str, Any]:
+        """The fields that define the trained module: :meth:`as_dict` less :data:`EXECUTION_FIELDS`."""
+        return {k: v for k, v in self.as_dict().items() if k not in EXECUTION_FIELDS}
+
     def fingerprint(self, data_fingerprint: str, *, parent: str | None = None) -> str:
-        """Hex sha256 of the canonical JSON of this config (less :data:`EXECUTION_FIELDS`), the data hash,
-        the parent module's fingerprint (fine-tuning) and :data:`CODE_VERSION`."""
-        if not isinstance(data_fingerprint, str) or not data_fingerprint:
-            raise ValueError(f"data_fingerprint must be a non-empty string, got {data_fingerprint!r}")
-        identity = {k: v for k, v in self.as_dict().items() if k not in EXECUTION_FIELDS}
-        payload = {"config": identity, "data": data_fingerprint, "parent": parent, "code": CODE_VERSION}
-        canonical = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=False)
-        return hashlib.sha256(canonical.encode("utf-8")).hexdigest()
+        """The 64 hex digits of :func:`module_key` (config, data, parent, seed, packages, code)."""
+        return module_key(self, data_fingerprint, parent=parent).digest
+
+
+def module_key(config: TrainConfig, data_fingerprint: str, parent: str | None = None) -> CacheKey:
+    """The cache key of the module ``config`` trains on the pairs of ``data_fingerprint``.
+
+    ``parent``: the key digest (``TrainedModule.fingerprint``) of the module fine-tuning starts from.
+    Kind :data:`MODULE_KIND`; entries ``[TRAINING_ENTRY]``; config :meth:`TrainConfig.identity`; files
+    ``{"pairs": data_fingerprint}``; seeds ``{"seed": config.seed}``; parents ``{"parent": parent}``.
+    """
+    if not isinstance(data_fingerprint, str) or not data_fingerprint:
+        raise ValueError(f"data_fingerprint must be a non-empty string, got {data_fingerprint!r}")
+    if parent is not None and (not isinstance(parent, str) or not parent):
+        raise ValueError(f"parent must be a module fingerprint (non-empty string) or None, got {parent!r}")
+    return make_key(MODULE_KIND, entries=[TRAINING_ENTRY], config=config.identity(),
+                    files={"pairs": data_fingerprint}, seeds={"seed": config.seed},
+                    parents={"parent": parent} if parent is not None else {})
+
+
+def module_folder(cache_root: Path | None, fingerprint: str) -> Path:
+    """Where the cached module of key digest ``fingerprint`` lives under ``cache_root`` (see module doc)."""
+    return _modules_cache(cache_root).root / MODULE_KIND / fingerprint[:DIGEST_CHARS]
 
 
 @dataclass
@@ -169,7 +198,8 @@ class TrainedModule:
     """A trained (or partly trained) module: the model in eval mode and how it was made.
 
     ``history``: L1 loss of each iteration done, in order. ``wall_time_s``: training time summed over
-    resumed sessions. ``path``: its cache folder, when it was saved.
+    resumed sessions. ``path``: its cache folder, when it was saved. ``key_record``: its cache key as
+    written to ``key.json`` (:meth:`CacheKey.as_record`), when known (``None`` for folders without one).
     """
 
     model: nn.Module
@@ -181,6 +211,7 @@ class TrainedModule:
     iterations_done: int
     parent_fingerprint: str | None = None
     path: Path | None = None
+    key_record: dict[str, Any] | None = None
 
     @property
     def complete(self) -> bool:
@@ -216,7 +247,8 @@ def train_module(
 ) -> TrainedModule:
     """Train (or resume training) one module on ``pairs`` (uint8 ``(lr, target)``, see :mod:`.patches`).
 
-    ``workdir`` holds ``checkpoint.pt``; a checkpoint of another fingerprint there is an error.
+    ``workdir`` holds ``checkpoint.pt``; a checkpoint of another fingerprint there is an error, and so is
+    a file that is not a plain-data checkpoint of kind :data:`CHECKPOINT_KIND` (refused naming it, never run).
     ``data_fingerprint`` defaults to :func:`~graspsr_lib.sr.patches.pairs_fingerprint`. ``init``: a
     finished module whose weights start this run (fine-tuning; the optimizer starts fresh).
     ``stop_after``: stop once that many iterations are done (a checkpoint is written), returning an
@@ -227,7 +259,8 @@ def train_module(
     sampler = PatchSampler(pairs, scale=config.scale, patch=config.patch, augment=config.augment, names=names)
     data_fp = data_fingerprint if data_fingerprint is not None else pairs_fingerprint(pairs)
     parent = init.fingerprint if init is not None else None
-    fingerprint = config.fingerprint(data_fp, parent=parent)
+    key = module_key(config, data_fp, parent=parent)
+    fingerprint = key.digest
     if stop_after is not None:
         _check_positive_int("stop_after", stop_after)
     end = config.iterations if stop_after is None else min(stop_after, config.iterations)
@@ -254,10 +287,11 @@ def train_module(
         session_start = time.perf_counter()
 
         def save() -> None:
-            _atomic_torch_save(
+            save_checkpoint(
+                checkpoint_path,
+                CHECKPOINT_KIND,
                 {
                     "fingerprint": fingerprint,
-                    "code_version": CODE_VERSION,
                     "iteration": len(history),
                     "model": model.state_dict(),
                     "optimizer": optimizer.state_dict(),
@@ -266,7 +300,6 @@ def train_module(
                     "history": torch.tensor(history, dtype=torch.float64),
                     "wall_time_s": wall_before + time.perf_counter() - session_start,
                 },
-                checkpoint_path,
             )
 
         model.train()
@@ -297,6 +330,7 @@ def train_module(
             wall_time_s=wall_before + time.perf_counter() - session_start,
             iterations_done=len(history),
             parent_fingerprint=parent,
+            key_record=key.as_record(),
         )
 
 
@@ -313,7 +347,9 @@ def cached_module(
 
     ``pairs`` may be a zero-argument function returning the pairs, called only when training is needed.
     ``cache_root`` defaults to ``paths.cache_dir()/sr_modules``; the module lives in
-    ``<cache_root>/<fingerprint>/`` and an interrupted training resumes from ``<cache_root>/.<fingerprint>.work/``.
+    ``<cache_root>/sr_module/<fingerprint[:16]>/`` (:func:`module_folder`), and an interrupted training
+    resumes from the checkpoint in the key's work folder ``<cache_root>/sr_module/.<fingerprint[:16]>.work/``.
+    Two processes asking for one module at once train it once: the second waits, then loads it.
     """
     return _cached(config, pairs, data_fingerprint, None, cache_root=cache_root, progress=progress, device=device)
 
@@ -354,20 +390,35 @@ def fine_tune(
 
 
 def save_module(module: TrainedModule, folder: Path) -> Path:
-    """Write ``module`` to ``folder`` (replaced as a whole): weights, config, history and metadata."""
+    """Write ``module`` to ``folder`` (replaced as a whole): weights, config, history, metadata and, when
+    known, its cache key (``key.json``)."""
     folder = Path(folder)
     staged = folder.with_name(f".{folder.name}.staging")
     if staged.exists():
         shutil.rmtree(staged)
     staged.mkdir(parents=True)
-    torch.save({k: v.detach().cpu() for k, v in module.model.state_dict().items()}, staged / WEIGHTS_FILE)
-    (staged / CONFIG_FILE).write_text(json.dumps(module.config.as_dict(), indent=2, sort_keys=True) + "\n")
-    (staged / HISTORY_FILE).write_text(_history_csv(module.history, module.config))
+    write_module_files(module, staged)
+    if module.key_record is not None:
+        atomic_write_text(staged / KEY_FILE, json.dumps(module.key_record, indent=1, sort_keys=True) + "\n")
+    replace_folder(staged, folder)
+    module.path = folder
+    return folder
+
+
+def write_module_files(module: TrainedModule, folder: Path) -> None:
+    """The files of a saved module in ``folder`` (an existing, staged folder): ``weights.pt`` (the
+    state dict, CPU tensors only), ``config.json``, ``history.csv`` and ``module.json`` (kind
+    :data:`MODULE_KIND`, fingerprints, iterations, time, loss, provenance)."""
+    folder = Path(folder)
+    state = {k: v.detach().cpu() for k, v in module.model.state_dict().items()}
+    atomic_write_with(folder / WEIGHTS_FILE, lambda handle: torch.save(state, handle))
+    atomic_write_text(folder / CONFIG_FILE, json.dumps(module.config.as_dict(), indent=2, sort_keys=True) + "\n")
+    atomic_write_text(folder / HISTORY_FILE, _history_csv(module.history, module.config))
     metadata = {
+        "kind": MODULE_KIND,
         "fingerprint": module.fingerprint,
         "data_fingerprint": module.data_fingerprint,
         "parent_fingerprint": module.parent_fingerprint,
-        "code_version": CODE_VERSION,
         "iterations_done": module.iterations_done,
         "wall_time_s": module.wall_time_s,
         "final_loss": module.history[-1] if module.history else None,
@@ -377,29 +428,37 @@ def save_module(module: TrainedModule, folder: Path) -> Path:
         "packages": provenance.package_versions(("torch", "numpy")),
         "machine": provenance.machine(),
     }
-    atomic_write_text(staged / MODULE_FILE, json.dumps(metadata, indent=2, sort_keys=True) + "\n")
-    replace_folder(staged, folder)
-    module.path = folder
-    return folder
+    atomic_write_text(folder / MODULE_FILE, json.dumps(metadata, indent=2, sort_keys=True) + "\n")
 
 
 def load_module(path: Path, *, device: str | torch.device = "cpu") -> TrainedModule:
-    """Load a module folder written by :func:`save_module`; the model is in eval mode on ``device``."""
+    """Load a module folder written by :func:`save_module`; the model is in eval mode on ``device``.
+
+    ``weights.pt`` is read with ``weights_only=True``: a file that is truncated, corrupt, not a torch file,
+    a pickle holding code (never run) or not a state dict of tensors raises
+    :class:`~graspsr_lib.common.checkpoints.CheckpointError` naming it. A ``module.json`` of another kind
+    than :data:`MODULE_KIND` is refused (folders written before kinds were recorded have none and load).
+    """
     folder = Path(path)
     missing = [n for n in (MODULE_FILE, CONFIG_FILE, WEIGHTS_FILE, HISTORY_FILE) if not (folder / n).is_file()]
     if missing:
         raise FileNotFoundError(f"{folder} is not a saved SR module: missing {missing}")
-    metadata = json.loads((folder / MODULE_FILE).read_text())
-    config = TrainConfig.from_dict(json.loads((folder / CONFIG_FILE).read_text()))
+    metadata = _read_json(folder / MODULE_FILE, "an SR module record")
+    kind = metadata.get("kind", MODULE_KIND)
+    if kind != MODULE_KIND:
+        raise ValueError(f"{folder / MODULE_FILE}: a {kind!r} folder; expected a {MODULE_KIND!r} module")
+    config = TrainConfig.from_dict(_read_json(folder / CONFIG_FILE, "a TrainConfig record"))
     model = build_module_network(config)
     try:
-        model.load_state_dict(torch.load(folder / WEIGHTS_FILE, map_location="cpu", weights_only=True))
+        model.load_state_dict(load_weights(folder / WEIGHTS_FILE))
     except RuntimeError as error:
         raise ValueError(
             f"{folder / WEIGHTS_FILE} does not fit the network of {folder / CONFIG_FILE}: {error}"
         ) from None
     with open(folder / HISTORY_FILE, newline="") as handle:
         history = [float(row["loss"]) for row in csv.DictReader(handle)]
+    key_file = folder / KEY_FILE
+    key_record = _read_json(key_file, "a cache key record") if key_file.is_file() else None
     return TrainedModule(
         model=model.to(device).eval(),
         config=config,
@@ -410,7 +469,29 @@ def load_module(path: Path, *, device: str | torch.device = "cpu") -> TrainedMod
         iterations_done=int(metadata["iterations_done"]),
         parent_fingerprint=metadata["parent_fingerprint"],
         path=folder,
+        key_record=key_record,
     )
+
+
+def load_weights(path: Path) -> dict[str, torch.Tensor]:
+    """The state dict in ``weights.pt`` (``{name: tensor}``), read with ``weights_only=True`` on the CPU.
+
+    Raises:
+        CheckpointError: naming ``path``, for a missing, truncated, corrupt or foreign file, a pickle that
+            holds code or objects (refused before anything runs), or content that is not a state dict.
+    """
+    expected = "an SR module state dict ({parameter name: tensor}) written by torch.save"
+    state = safe_load(Path(path), expected)
+    if not isinstance(state, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor)
+                                              for k, v in state.items()):
+        raise CheckpointError(f"{path}: holds a {type(state).__name__}, not {{parameter name: tensor}}; "
+                              f"expected {expected}")
+    return state
+
+
+def _modules_cache(cache_root: Path | None) -> Cache:
+    """The module cache at ``cache_root`` (default ``paths.cache_dir()/sr_modules``)."""
+    return Cache(Path(cache_root) if cache_root is not None else paths.cache_dir() / DEFAULT_CACHE_FOLDER)
 
 
 def _cached(
@@ -423,24 +504,29 @@ def _cached(
     progress: bool,
     device: str | torch.device,
 ) -> TrainedModule:
-    root = Path(cache_root) if cache_root is not None else paths.cache_dir() / "sr_modules"
-    fingerprint = config.fingerprint(data_fingerprint, parent=parent.fingerprint if parent else None)
-    folder = root / fingerprint
-    if (folder / MODULE_FILE).is_file():
+    cache = _modules_cache(cache_root)
+    key = module_key(config, data_fingerprint, parent=parent.fingerprint if parent else None)
+    trained: list[TrainedModule] = []
+
+    def build(staged: Path, work: Path) -> None:
+        module = train_module(
+            config,
+            pairs() if callable(pairs) else pairs,
+            workdir=work,
+            progress=progress,
+            data_fingerprint=data_fingerprint,
+            init=parent,
+            device=device,
+        )
+        write_module_files(module, staged)
+        trained.append(module)
+
+    folder, built = cache.get_or_build(key, build)
+    if not built:
         return load_module(folder, device=device)
-    workdir = root / f".{fingerprint}.work"
-    trained = train_module(
-        config,
-        pairs() if callable(pairs) else pairs,
-        workdir=workdir,
-        progress=progress,
-        data_fingerprint=data_fingerprint,
-        init=parent,
-        device=device,
-    )
-    save_module(trained, folder)
-    shutil.rmtree(workdir, ignore_errors=True)
-    return trained
+    module = trained[0]
+    module.path = folder
+    return module
 
 
 def _train_step(
@@ -502,7 +588,9 @@ def _check_init(init: TrainedModule, config: TrainConfig) -> None:
 
 
 def _load_checkpoint(path: Path, fingerprint: str, config: TrainConfig) -> dict[str, Any]:
-    state = torch.load(path, map_location="cpu", weights_only=True)
+    """The resume checkpoint at ``path``, checked to be of the module ``fingerprint`` and within
+    ``config.iterations`` (:class:`CheckpointError` naming the file for anything else)."""
+    state = load_checkpoint(path, CHECKPOINT_KIND)
     if state.get("fingerprint") != fingerprint:
         raise ValueError(
             f"{path} is a checkpoint of module {state.get('fingerprint')}, not of {fingerprint}: "
@@ -515,19 +603,15 @@ def _load_checkpoint(path: Path, fingerprint: str, config: TrainConfig) -> dict[
     return state
 
 
-def _atomic_torch_save(obj: object, path: Path) -> None:
-    """``torch.save`` to a temporary file beside ``path``, flushed to disk, then renamed over it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+def _read_json(path: Path, expected: str) -> dict[str, Any]:
+    """The JSON object in ``path``; ``ValueError`` naming the file and ``expected`` otherwise."""
     try:
-        with os.fdopen(fd, "wb") as handle:
-            torch.save(obj, handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        value = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ValueError(f"{path}: unreadable ({error}); expected {expected} in JSON") from None
+    if not isinstance(value, dict):
+        raise ValueError(f"{path}: a JSON {type(value).__name__}; expected {expected} (an object)")
+    return value
 
 
 def _history_csv(history: Sequence[float], config: TrainConfig) -> str:

@@ -282,3 +282,90 @@ def test_draw_grasps_separates_opening_and_plate_edges() -> None:
     with pytest.raises(ValueError, match=r"expected \(N, 4, 2\)"):
         draw_grasps(ax, corners[0])
     plt.close(fig)
+
+
+# --- Refused data (issue 10, item 7): broken image files and impossible corners name the file -----------------
+
+
+def test_rectangle_corner_far_outside_the_image_is_refused_naming_file_and_line(tmp_path: Path) -> None:
+    path = _write(tmp_path / "pcd0100cpos.txt", "10 20\n30 40\n-99999 1e9\n50 60\n")
+    with pytest.raises(CornellFormatError, match=r"pcd0100cpos\.txt:3: corner '-99999 1e9' is far outside.*"
+                                                 r"x in \[-640, 1280\] and y in \[-480, 960\]"):
+        read_rectangles(path)
+    # The bounds are one image size beyond each border, inclusive; NaN corners are still dropped, not refused.
+    _write(path, "-640 -480\n1280 960\n0 0\n5 5\nnan 1\n2 3\n4 5\n6 7\n")
+    corners, dropped = read_rectangles(path)
+    assert corners.shape == (1, 4, 2) and dropped == 1
+    _write(path, "0 0\n1 1\n2 2\n1280.5 3\n")
+    with pytest.raises(CornellFormatError, match=r"pcd0100cpos\.txt:4: corner '1280\.5 3'"):
+        read_rectangles(path)
+    # The bounds follow the image size given.
+    assert read_rectangles(_write(path, "0 0\n1 1\n2 2\n20 -5\n"), image_shape=(10, 10))[0].shape == (1, 4, 2)
+    with pytest.raises(CornellFormatError, match=r":4: .*x in \[-10, 20\] and y in \[-10, 20\] px for a 10x10"):
+        read_rectangles(_write(path, "0 0\n1 1\n2 2\n21 0\n"), image_shape=(10, 10))
+
+
+def test_infinite_corner_is_refused_naming_file_and_line(tmp_path: Path) -> None:
+    path = _write(tmp_path / "pcd0100cneg.txt", "1 2\n3 inf\n5 6\n7 8\n")
+    with pytest.raises(CornellFormatError, match=r"pcd0100cneg\.txt:2: infinite corner '3 inf'"):
+        read_rectangles(path)
+    _write(path, "1 2\n3 4\n5 6\n1e999 8\n")  # overflows to inf
+    with pytest.raises(CornellFormatError, match=r"pcd0100cneg\.txt:4: infinite corner"):
+        read_rectangles(path)
+
+
+def test_corner_far_outside_inside_a_dataset_stops_the_listing(tmp_path: Path, cornell_reference: Path) -> None:
+    root = _tiny_root(tmp_path, cornell_reference)
+    _write(root / "01" / "pcd0101cpos.txt", "-99999 1e9\n1 1\n2 2\n3 3\n")
+    with pytest.raises(CornellFormatError, match=r"pcd0101cpos\.txt:1: corner '-99999 1e9'"):
+        CornellDataset.from_root(root)
+
+
+@pytest.mark.parametrize("name", ["pcd0101d.tiff", "pcd0101r.png"])
+def test_zero_byte_image_or_depth_file_is_refused_naming_it(tmp_path: Path, cornell_reference: Path,
+                                                            name: str) -> None:
+    root = _tiny_root(tmp_path, cornell_reference)
+    (root / "01" / name).write_bytes(b"")
+    with pytest.raises(CornellFormatError, match=rf"{name}: empty file \(0 bytes\)"):
+        CornellDataset.from_root(root)
+
+
+def test_truncated_or_foreign_image_files_are_refused_naming_them(tmp_path: Path, cornell_reference: Path) -> None:
+    root = _tiny_root(tmp_path, cornell_reference)
+    tiff, png = root / "01" / "pcd0101d.tiff", root / "01" / "pcd0101r.png"
+    tiff_bytes, png_bytes = tiff.read_bytes(), png.read_bytes()
+    tiff.write_bytes(tiff_bytes[: len(tiff_bytes) // 2])
+    with pytest.raises(CornellFormatError, match=r"pcd0101d\.tiff: truncated TIFF"):
+        CornellDataset.from_root(root)
+    tiff.write_bytes(png_bytes)
+    with pytest.raises(CornellFormatError, match=r"pcd0101d\.tiff: not a TIFF file"):
+        CornellDataset.from_root(root)
+    tiff.write_bytes(tiff_bytes)
+    png.write_bytes(png_bytes[:-100])
+    with pytest.raises(CornellFormatError, match=r"pcd0101r\.png: truncated PNG"):
+        CornellDataset.from_root(root)
+    png.write_bytes(tiff_bytes)
+    with pytest.raises(CornellFormatError, match=r"pcd0101r\.png: not a PNG file"):
+        CornellDataset.from_root(root)
+    assert cv2.imwrite(str(png), np.zeros((48, 64, 3), np.uint8))
+    with pytest.raises(CornellFormatError, match=r"pcd0101r\.png: image is 64x48; expected a 640x480"):
+        CornellDataset.from_root(root)
+    png.write_bytes(png_bytes)
+    assert CornellDataset.from_root(root).image_ids.tolist() == [100, 101]
+
+
+def test_read_depth_tiff_names_the_file(tmp_path: Path, cornell_reference: Path) -> None:
+    from graspsr_lib.grasp.cornell import read_depth_tiff
+
+    good = cornell_reference / "01" / "pcd0100d.tiff"
+    assert read_depth_tiff(good).shape == (480, 640)
+    empty = tmp_path / "empty.tiff"
+    empty.write_bytes(b"")
+    with pytest.raises(CornellFormatError, match=r"empty\.tiff: empty file"):
+        read_depth_tiff(empty)
+    junk = tmp_path / "junk.tiff"
+    junk.write_bytes(b"not a tiff at all")
+    with pytest.raises(CornellFormatError, match=r"junk\.tiff: unreadable TIFF"):
+        read_depth_tiff(junk)
+    with pytest.raises(CornellFormatError, match=r"pcd0100d\.tiff: depth of shape \(480, 640\); .* of 10x10"):
+        read_depth_tiff(good, shape=(10, 10))

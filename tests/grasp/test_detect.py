@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import re
+import warnings
 from pathlib import Path
 
 import cv2
@@ -11,7 +12,15 @@ import pytest
 import tifffile
 import torch
 
+from graspsr_lib.common.cache import make_key
 from graspsr_lib.grasp.crop import CropWindow
+from graspsr_lib.grasp.detect import (
+    CACHE_KEY_ENTRY,
+    REGENERATE_COMMAND,
+    SEARCH_NOTE,
+    default_checkpoint,
+    load_committed_detector,
+)
 from graspsr_lib.grasp.detector import build_detector, load_checkpoint, save_checkpoint
 from graspsr_lib.grasp.inference import multigrasp
 from graspsr_lib.runner.cli import main
@@ -19,7 +28,7 @@ from graspsr_lib.runner.cli import main
 
 @pytest.fixture(scope="module")
 def checkpoints(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """Untrained tiny detectors: Ours(224) RGB and Ours(360) RG-D."""
+    """Untrained tiny detectors: Ours(224) RGB and Ours(360) RG-D, with a cache key of the current code."""
     folder = tmp_path_factory.mktemp("checkpoints")
     torch.manual_seed(0)
     out = {}
@@ -27,7 +36,8 @@ def checkpoints(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         model = build_detector("darknet19", input_size=size, width_mult=0.125, channels=channels)
         with torch.no_grad():
             model.detection.bias.normal_(0.0, 1.0)  # random output-layer biases: anchors of other sizes and probabilities
-        save_checkpoint(model, folder / f"{name}.pt")
+        key = make_key("detector", entries=["graspsr_lib.grasp.training"], config={"test": name})  # current code
+        save_checkpoint(model, folder / f"{name}.pt", extra={CACHE_KEY_ENTRY: key.as_record()})
         out[name] = folder / f"{name}.pt"
     return out
 
@@ -137,6 +147,19 @@ def _bad(tmp_path: Path, case: str, checkpoints: dict[str, Path]) -> list[str]:
         return [str(colour), "--checkpoint", str(tmp_path / "absent.pt")]
     if case == "no image":
         return [str(tmp_path / "absent.png"), *ck]
+    if case == "checkpoint folder":
+        (tmp_path / "models").mkdir()
+        return [str(colour), "--checkpoint", str(tmp_path / "models"), "--out-dir", str(tmp_path / "out")]
+    if case in ("out-dir file", "out-dir under a file"):
+        (tmp_path / "taken.txt").write_text("a file")
+        where = tmp_path / "taken.txt" if case == "out-dir file" else tmp_path / "taken.txt" / "out"
+        return [str(colour), "--checkpoint", str(checkpoints["rgb224"]), "--out-dir", str(where)]
+    if case == "empty depth":
+        (tmp_path / "empty.tiff").write_bytes(b"")
+        return [str(colour), str(tmp_path / "empty.tiff"), *ck]
+    if case == "corrupt depth":
+        (tmp_path / "corrupt.tiff").write_bytes(b"not a TIFF, a text file named like one")
+        return [str(colour), str(tmp_path / "corrupt.tiff"), *ck]
     if case == "not a checkpoint":
         (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
         return [str(colour), "--checkpoint", str(tmp_path / "junk.pt")]
@@ -152,9 +175,15 @@ def _bad(tmp_path: Path, case: str, checkpoints: dict[str, Path]) -> list[str]:
     ("depth shape", r"d\.tiff: depth of shape \(240, 320\); expected \(480, 640\), the image's \(H, W\)"),
     ("depth 8-bit", r"d\.png: expected a float TIFF in metres or a single-channel 16-bit PNG in millimetres"),
     ("rgd without depth", r"RG-D detector: pass the DEPTH file"),
-    ("no checkpoint", r"no detector checkpoint at .*absent\.pt: pass --checkpoint or run `graspsr run 03_cornell"),
+    ("no checkpoint", r"no detector checkpoint at .*absent\.pt: pass --checkpoint with a \.pt file or run "
+                      r"`graspsr run 03_cornell_grasp_detection --profile default` first"),
+    ("checkpoint folder", r"--checkpoint .*models is a folder; expected a detector checkpoint \.pt file"),
+    ("out-dir file", r"--out-dir .*taken\.txt is a file; expected a folder \(created when missing\)"),
+    ("out-dir under a file", r"--out-dir .*taken\.txt/out: cannot create the folder \(.*\); expected a writable"),
+    ("empty depth", r"empty\.tiff: empty depth file \(0 bytes\); expected a float TIFF in metres"),
+    ("corrupt depth", r"corrupt\.tiff: not a readable TIFF \(.*\); expected a float TIFF depth in metres"),
     ("no image", r"absent\.png: no image file there"),
-    ("not a checkpoint", r"junk\.pt: cannot be read as a grasp-detector checkpoint"),
+    ("not a checkpoint", r"junk\.pt: not a readable checkpoint .*expected a graspsr 'grasp_detector' checkpoint"),
 ])
 def test_bad_inputs_are_named(tmp_path: Path, checkpoints: dict[str, Path], capsys: pytest.CaptureFixture[str],
                               case: str, message: str) -> None:
@@ -179,3 +208,68 @@ def test_checkpoint_of_another_backbone_or_layout_is_refused(checkpoints: dict[s
                                          r"channels 'rgd' \(expected 'rgb'\)$"):
         load_checkpoint(checkpoints["rgd360"], expected=rgb224)
     assert load_checkpoint(checkpoints["rgb224"], expected=rgb224).model.config == rgb224
+
+
+def _with_key(source: Path, target: Path, record: dict | None) -> Path:
+    """A copy of the checkpoint ``source`` whose ``extra`` records the cache key ``record`` (none: no key)."""
+    loaded = load_checkpoint(source)
+    extra = {name: value for name, value in loaded.extra.items() if name != CACHE_KEY_ENTRY}
+    extra.update({CACHE_KEY_ENTRY: record} if record is not None else {})
+    save_checkpoint(loaded.model, target, extra=extra)
+    return target
+
+
+def test_json_says_which_window_was_searched(tmp_path: Path, checkpoints: dict[str, Path]) -> None:
+    image = _write_rgb(tmp_path / "wide.png", _image(600, 900))
+    assert _detect(image, "--checkpoint", checkpoints["rgb224"], "--out-dir", tmp_path) == 0
+    result = json.loads((tmp_path / "wide_grasps.json").read_text())
+    assert result["window"] == {"left": 270, "top": 120, "size": 360, "resized_to": 224, "note": SEARCH_NOTE}
+    assert "centred 360x360 window" in SEARCH_NOTE and "not found" in SEARCH_NOTE
+    for grasp in result["grasps"]:  # every grasp lies in the searched window, none in the rest of the image
+        corners = np.array(grasp["corners"])
+        assert 270 - 1 <= corners[:, 0].mean() <= 270 + 361 and 120 - 1 <= corners[:, 1].mean() <= 120 + 361
+
+
+def test_weights_without_or_with_a_stale_key_load_with_a_warning(tmp_path: Path, checkpoints: dict[str, Path],
+                                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    fresh = make_key("detector", entries=["graspsr_lib.grasp.training"], config={"test": 1}).as_record()
+    stale = json.loads(json.dumps(fresh))
+    stale["inputs"]["code"]["graspsr_lib.grasp.loss"] = "0" * 64  # trained by another loss
+    image = _write_rgb(tmp_path / "scene.png", _image(480, 640))
+    cases = {"none": None, "fresh": fresh, "stale": stale}
+    expected = {
+        "none": r"none\.pt: records no cache key, so whether the current code would produce these weights is unknown",
+        "stale": r"stale\.pt: stale weights, the current code would not produce them \(code of "
+                 r"graspsr_lib\.grasp\.loss changed\)",
+    }
+    for name, record in cases.items():
+        path = _with_key(checkpoints["rgb224"], tmp_path / f"{name}.pt", record)
+        if name == "fresh":
+            committed = load_committed_detector(path)
+            assert committed.warnings == []
+        else:
+            with pytest.warns(UserWarning, match=expected[name]):
+                committed = load_committed_detector(path)
+            assert len(committed.warnings) == 1 and REGENERATE_COMMAND in committed.warnings[0]
+            assert REGENERATE_COMMAND == "graspsr run 03_cornell_grasp_detection --profile default"
+        out = tmp_path / f"out_{name}"
+        assert _detect(image, "--checkpoint", path, "--out-dir", out) == 0
+        err = capsys.readouterr().err
+        result = json.loads((out / "scene_grasps.json").read_text())
+        assert result["warnings"] == committed.warnings
+        assert (f"graspsr detect: warning: {committed.warnings[0]}" in err) if committed.warnings else err == ""
+        assert len(result["grasps"]) == 5  # loaded and used despite the warning
+
+
+def test_the_committed_ours360_loads_safely() -> None:
+    path = default_checkpoint()
+    if not path.is_file():
+        pytest.skip(f"{path} is not in this checkout")
+    assert torch.load(path, map_location="cpu", weights_only=True)  # readable by the safe loader as stored
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        committed = load_committed_detector(path)
+    assert committed.model.config.backbone == "darknet19" and committed.model.config.input_size == (360, 360)
+    if CACHE_KEY_ENTRY not in committed.extra:  # written before weights carried their key: a warning, not a refusal
+        assert [str(w.message) for w in caught] == committed.warnings
+        assert "records no cache key" in committed.warnings[0] and REGENERATE_COMMAND in committed.warnings[0]

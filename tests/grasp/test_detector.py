@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 import torch
 
+from graspsr_lib.common.checkpoints import save_checkpoint as save_plain_checkpoint
 from graspsr_lib.grasp.detector import (
+    CHECKPOINT_KIND,
     DetectorConfig,
     build_detector,
     load_checkpoint,
@@ -115,10 +117,39 @@ def test_checkpoint_of_another_configuration_is_refused(
 def test_not_a_checkpoint_is_refused(tmp_path: Path) -> None:
     path = tmp_path / "other.pt"
     torch.save({"weights": torch.zeros(2)}, path)
-    with pytest.raises(ValueError, match="not a grasp-detector checkpoint"):
+    with pytest.raises(ValueError, match=r"other\.pt: not a grasp-detector checkpoint"):
         load_checkpoint(path)
-    with pytest.raises(FileNotFoundError, match="no file at"):
+    with pytest.raises(ValueError, match=r"absent\.pt: no such file; expected a graspsr 'grasp_detector' checkpoint"):
         load_checkpoint(tmp_path / "absent.pt")
+    with pytest.raises(ValueError, match=r"folder: a folder; expected a graspsr 'grasp_detector' checkpoint"):
+        load_checkpoint((tmp_path / "folder").mkdir() or tmp_path / "folder")
+    save_plain_checkpoint(tmp_path / "resume.pt", "grasp_detector_resume", {"epoch": 1})
+    with pytest.raises(ValueError, match=r"resume\.pt: a 'grasp_detector_resume' checkpoint, not grasp-detector"):
+        load_checkpoint(tmp_path / "resume.pt")
+    (tmp_path / "cut.pt").write_bytes(b"")
+    with pytest.raises(ValueError, match=r"cut\.pt: not a readable checkpoint"):
+        load_checkpoint(tmp_path / "cut.pt")
+
+
+def test_checkpoints_record_their_kind_and_files_without_one_still_load(tmp_path: Path, tiny: torch.nn.Module) -> None:
+    path = tmp_path / "new.pt"
+    save_checkpoint(tiny, path, extra={"epoch": 2})
+    stored = torch.load(path, weights_only=True)
+    assert stored["kind"] == CHECKPOINT_KIND and stored["format"] == 1
+    # the layout before kinds were recorded (the committed ours360.pt): read, with the same weights
+    legacy = tmp_path / "legacy.pt"
+    torch.save({"format": "graspsr-grasp-detector", "version": 1, "config": tiny.config.as_dict(),
+                "pretrained": None, "state_dict": tiny.state_dict(), "extra": {"epoch": 2}}, legacy)
+    loaded = load_checkpoint(legacy, expected=tiny.config)
+    assert loaded.extra == {"epoch": 2}
+    for name, value in tiny.state_dict().items():
+        assert torch.equal(loaded.model.state_dict()[name], value), name
+    torch.save({"format": "graspsr-grasp-detector", "version": 2, "config": {}}, legacy)
+    with pytest.raises(ValueError, match=r"legacy\.pt: not a grasp-detector checkpoint"):
+        load_checkpoint(legacy)
+    with pytest.raises(TypeError, match=r"bad\.pt .*payload holds objects a safe load refuses"):
+        save_checkpoint(tiny, tmp_path / "bad.pt", extra={"rng": np.random.default_rng(0)})
+    assert not (tmp_path / "bad.pt").exists()
 
 
 def test_config_dict_round_trip(tiny: torch.nn.Module) -> None:

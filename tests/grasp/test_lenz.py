@@ -17,6 +17,7 @@ from graspsr_lib.grasp.lenz import (
     LenzModel,
     cached_lenz,
     foreground_mask,
+    lenz_key,
     patch_features,
     sliding_window,
     train_lenz,
@@ -117,7 +118,8 @@ def test_checkpoint_of_another_kind_or_config_is_refused(trained: LenzModel, tmp
 
     other = MultiGraspConfig(width_mult=0.1, head_channels=8, input_size=64)
     MultiGraspModel(other, build_network(other)).save(tmp_path / "multigrasp.pt")
-    with pytest.raises(ValueError, match="holds a 'multigrasp' model; expected a 'lenz' checkpoint"):
+    with pytest.raises(ValueError, match=r"multigrasp\.pt: a 'baseline/multigrasp' checkpoint; "
+                                         r"expected 'baseline/lenz'"):
         LenzModel.load(tmp_path / "multigrasp.pt")
     trained.save(tmp_path / "lenz.pt")
     with pytest.raises(ValueError, match=r"another config \(differs in \['epochs'\]\)"):
@@ -198,8 +200,15 @@ def test_foreground_mask_finds_the_bar_on_a_tilted_table(bars: CornellDataset) -
 def test_cache_trains_once_and_keys_on_files(bars: CornellDataset, tmp_path: Path) -> None:
     config = LenzConfig(epochs=1, stride_px=24, n_angles=4, hidden=(8,))
     first = cached_lenz(bars, range(4), config, tmp_path)
-    files = list((tmp_path / "lenz").glob("*.pt"))
-    assert len(files) == 1
+    entries = [p.parent for p in (tmp_path / "baseline" / "lenz").glob("*/model.pt")]
+    assert len(entries) == 1 and (entries[0] / "key.json").is_file()
     again = cached_lenz(bars, range(4), config, tmp_path)
     torch.testing.assert_close(again.network.state_dict(), first.network.state_dict(), rtol=0, atol=0)
-    assert training_key("lenz", config.as_dict(), bars, range(4)) != training_key("lenz", config.as_dict(), bars, range(5))
+    assert len(list((tmp_path / "baseline" / "lenz").glob("*/model.pt"))) == 1  # loaded, not trained again
+    key = lenz_key(bars, range(4), config)
+    assert key == training_key("baseline/lenz", config.as_dict(), bars, range(4), entry="graspsr_lib.grasp.lenz")
+    assert entries[0].name == key.short
+    assert key.inputs["code"]["graspsr_lib.grasp.lenz"]  # the baseline's own code is in its fingerprint
+    assert lenz_key(bars, range(5), config) != key and lenz_key(bars, [1, 0, 2, 3], config) != key
+    assert lenz_key(bars, range(4), LenzConfig(**{**config.as_dict(), "seed": 1})) != key
+    assert f"train:{bars[0].image_id}/{bars[0].rgb_path.name}" in key.inputs["files"]

@@ -100,13 +100,14 @@ def test_checkpoint_of_another_kind_or_config_is_refused(trained: MultiGraspMode
 
     lenz = LenzModel(LenzConfig(hidden=(4,)), LenzNet(24, (4,)), np.array([30.0]), 20.0)
     lenz.save(tmp_path / "lenz.pt")
-    with pytest.raises(ValueError, match="holds a 'lenz' model; expected a 'multigrasp' checkpoint"):
+    with pytest.raises(ValueError, match=r"lenz\.pt: a 'baseline/lenz' checkpoint; expected 'baseline/multigrasp'"):
         MultiGraspModel.load(tmp_path / "lenz.pt")
     trained.save(tmp_path / "mg.pt")
     with pytest.raises(ValueError, match=r"differs in \['seed'\]"):
         MultiGraspModel.load(tmp_path / "mg.pt", MultiGraspConfig(**{**FAST.as_dict(), "seed": 5}))
     (tmp_path / "junk.pt").write_text("not a checkpoint")
-    with pytest.raises(ValueError, match="junk.pt: not a readable multigrasp checkpoint"):
+    with pytest.raises(ValueError, match=r"junk\.pt: not a readable checkpoint .*expected a graspsr "
+                                         r"'baseline/multigrasp' checkpoint"):
         MultiGraspModel.load(tmp_path / "junk.pt")
 
 
@@ -149,6 +150,7 @@ def test_detections_are_in_the_given_crops_pixels(bars: CornellDataset, trained:
 def test_cache_trains_once(bars: CornellDataset, tmp_path: Path) -> None:
     config = MultiGraspConfig(epochs=1, batch_size=4, width_mult=0.1, head_channels=8, input_size=64)
     first = cached_multigrasp(bars, range(4), config, tmp_path)
-    assert len(list((tmp_path / "multigrasp").glob("*.pt"))) == 1
+    assert len(list((tmp_path / "baseline" / "multigrasp").glob("*/model.pt"))) == 1
     again = cached_multigrasp(bars, range(4), config, tmp_path)
+    assert len(list((tmp_path / "baseline" / "multigrasp").glob("*/model.pt"))) == 1
     torch.testing.assert_close(again.network.state_dict(), first.network.state_dict(), rtol=0, atol=0)

@@ -10,6 +10,8 @@ import pytest
 import tifffile
 import torch
 
+from graspsr_lib.common.cache import Cache
+from graspsr_lib.common.checkpoints import load_checkpoint
 from graspsr_lib.grasp import training
 from graspsr_lib.grasp.cornell import CornellDataset
 from graspsr_lib.grasp.crop import CroppedSample, CropWindow, crop_sample, evaluation_crop
@@ -17,12 +19,12 @@ from graspsr_lib.grasp.rectangles import grasp_to_corners
 from graspsr_lib.grasp.training import (
     CHECKPOINT_NAME,
     MODEL_NAME,
+    RESUME_KIND,
     DetectorSpec,
     LoadedImage,
     TrainConfig,
     accuracy,
     cached_detector,
-    data_signature,
     evaluation_samples,
     load_images,
     network_input,
@@ -88,6 +90,11 @@ def _assert_same_state(a: dict, b: dict) -> None:
         assert torch.equal(a[name], b[name]), name
 
 
+def _resume_state(run_dir: Path) -> dict:
+    """The resume checkpoint of ``run_dir``, read safely (it must be a plain-data RESUME_KIND checkpoint)."""
+    return load_checkpoint(run_dir / CHECKPOINT_NAME, RESUME_KIND)
+
+
 class Interrupted(Exception):
     """Stands for the process being killed."""
 
@@ -112,12 +119,12 @@ def test_resumed_run_ends_with_the_weights_of_an_uninterrupted_one(
     with pytest.raises(Interrupted):
         train_detector(SPEC, train, val, config, tmp_path / "resumed", progress=False)
     monkeypatch.setattr(training, "_epoch", real_epoch)
-    after_one = torch.load(tmp_path / "resumed" / CHECKPOINT_NAME, weights_only=False)
+    after_one = _resume_state(tmp_path / "resumed")
     assert after_one["epoch"] == 0 and len(after_one["history"]) == 1
     resumed = train_detector(SPEC, train, val, config, tmp_path / "resumed", progress=False)
 
-    last_straight = torch.load(tmp_path / "straight" / CHECKPOINT_NAME, weights_only=False)
-    last_resumed = torch.load(tmp_path / "resumed" / CHECKPOINT_NAME, weights_only=False)
+    last_straight = _resume_state(tmp_path / "straight")
+    last_resumed = _resume_state(tmp_path / "resumed")
     _assert_same_state(last_straight["model"], last_resumed["model"])
     _assert_same_state(straight.model.state_dict(), resumed.model.state_dict())
     assert torch.equal(last_straight["optimizer"]["state"][0]["exp_avg"], last_resumed["optimizer"]["state"][0]["exp_avg"])
@@ -165,7 +172,7 @@ def test_model_selection_keeps_the_best_validation_epoch(
     assert result.record["best_epoch"] == 2 == int(result.history["val_25"].idxmax()) + 1
     assert result.record["best_val_score"] == 60.0
     assert torch.all(result.model.detection.bias == 2.0)
-    last = torch.load(tmp_path / "a" / CHECKPOINT_NAME, weights_only=False)
+    last = _resume_state(tmp_path / "a")
     assert torch.all(last["model"]["detection.bias"] == 3.0)
 
     _fake_training(monkeypatch, [20.0, 60.0, 40.0], [50.0, 10.0, 30.0])
@@ -185,33 +192,73 @@ def test_cached_detector_trains_once_and_keys_by_the_data(tmp_path: Path, tiny_r
     config = _config(epochs=1, batch_size=4)
     train_idx, val_idx = [0, 1, 2, 3], [4, 5]
     first = cached_detector(SPEC, config, dataset, train_idx, val_idx, tmp_path / "cache", progress=False)
-    key = first.record["key"]
-    assert first.record["from_cache"] is False
-    assert key == run_key(SPEC, config, data_signature(dataset, train_idx), data_signature(dataset, val_idx))
-    assert (tmp_path / "cache" / key / MODEL_NAME).is_file()
-    assert not (tmp_path / "cache" / key / CHECKPOINT_NAME).exists()
-    assert not (tmp_path / "cache" / f"{key}.partial").exists()
+    key = run_key(SPEC, config, dataset, train_idx, val_idx)
+    assert first.record["from_cache"] is False and first.record["key"] == key.short and first.key == key
+    entry = Cache(tmp_path / "cache").entry_dir(key)
+    assert entry == tmp_path / "cache" / "detector" / key.short
+    assert (entry / MODEL_NAME).is_file() and (entry / "key.json").is_file()
+    assert not (entry / CHECKPOINT_NAME).exists() and not Cache(tmp_path / "cache").work_dir(key).exists()
+    stored = torch.load(entry / MODEL_NAME, weights_only=True)
+    assert stored["kind"] == "grasp_detector" and stored["extra"]["cache_key"]["digest"] == key.digest
 
     second = cached_detector(SPEC, config, dataset, train_idx, val_idx, tmp_path / "cache", progress=False)
-    assert second.record["from_cache"] is True and second.record["key"] == key
+    assert second.record["from_cache"] is True and second.record["key"] == key.short and second.key == key
     assert second.record["best_epoch"] == first.record["best_epoch"]
     _assert_same_state(first.model.state_dict(), second.model.state_dict())
     assert second.history["val_25"].tolist() == first.history["val_25"].tolist()
 
-    # other config, other split, or one changed rectangle file: another key
-    assert run_key(SPEC, _config(epochs=2, batch_size=4), data_signature(dataset, train_idx), data_signature(dataset, val_idx)) != key
-    assert data_signature(dataset, [0, 1, 2, 4]) != data_signature(dataset, train_idx)
-    before = data_signature(dataset, train_idx)
+    # the key's inputs: train and val files by role, the loss code in the fingerprint
+    files = key.inputs["files"]
+    assert f"train:{dataset[0].image_id}/{dataset[0].rgb_path.name}" in files
+    assert f"val:{dataset[4].image_id}/{dataset[4].rgb_path.name}" in files
+    assert not any(name.startswith(f"train:{dataset[4].image_id}/") for name in files)
+    assert "graspsr_lib.grasp.loss" in key.inputs["code"] and "graspsr_lib.grasp.augment" in key.inputs["code"]
+
+    # other config, other split, another order, train and val swapped, or one changed rectangle file: another key
+    assert run_key(SPEC, _config(epochs=2, batch_size=4), dataset, train_idx, val_idx) != key
+    assert run_key(SPEC, config, dataset, [0, 1, 2, 4], val_idx) != key
+    assert run_key(SPEC, config, dataset, [1, 0, 2, 3], val_idx) != key
+    assert run_key(SPEC, config, dataset, [0, 1, 2, 3, 4], [5]) != run_key(SPEC, config, dataset, [0, 1, 2, 3, 5], [4])
+    assert run_key(SPEC, config, dataset, train_idx, val_idx, device="cuda") != key
+    assert run_key(SPEC, config, dataset, train_idx, val_idx) == key
     cpos = tiny_root / "01" / "pcd0101cpos.txt"
     original = cpos.read_text()
     try:
         cpos.write_text(original.replace("\n", "1\n", 1))  # one corner moved by a thousandth of a pixel
-        changed = CornellDataset.from_root(tiny_root)
-        assert data_signature(changed, train_idx) != before
-        assert data_signature(changed, val_idx) == data_signature(dataset, val_idx)
+        changed = run_key(SPEC, config, CornellDataset.from_root(tiny_root), train_idx, val_idx)
+        assert changed != key
+        assert [k for k in files if changed.inputs["files"][k] != files[k]] == ["train:101/pcd0101cpos.txt"]
     finally:
         cpos.write_text(original)
-    assert data_signature(CornellDataset.from_root(tiny_root), train_idx) == before
+    assert run_key(SPEC, config, CornellDataset.from_root(tiny_root), train_idx, val_idx) == key
+
+
+def test_an_entry_of_old_code_is_not_served(tmp_path: Path, tiny_root: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The same spec, config and data with another code fingerprint (the loss changed) trains again in
+    another entry folder instead of serving the model of the old code."""
+    import graspsr_lib.common.cache as cache_module
+
+    dataset = CornellDataset.from_root(tiny_root)
+    config = _config(epochs=1, batch_size=4)
+    old = cached_detector(SPEC, config, dataset, [0, 1, 2], [4], tmp_path, progress=False)
+    real = cache_module.code_fingerprint
+
+    def loss_edited(entries):
+        found = real(entries)
+        return {**found, "graspsr_lib.grasp.loss": "0" * 64} if "graspsr_lib.grasp.loss" in found else found
+
+    monkeypatch.setattr(cache_module, "code_fingerprint", loss_edited)
+    new = cached_detector(SPEC, config, dataset, [0, 1, 2], [4], tmp_path, progress=False)
+    assert new.record["from_cache"] is False and new.key != old.key
+    assert [d for d in cache_module.key_differences(old.key.inputs, new.key.inputs)] == ["code.graspsr_lib.grasp.loss"]
+    assert sorted(p.name for p in (tmp_path / "detector").iterdir() if not p.name.startswith(".")) == sorted(
+        [old.key.short, new.key.short])
+    monkeypatch.setattr(cache_module, "code_fingerprint", real)
+    again = cached_detector(SPEC, config, dataset, [0, 1, 2], [4], tmp_path, progress=False)
+    assert again.record["from_cache"] is True and again.key == old.key
+    # the old entry is stale for the edited code: what `graspsr cache prune` removes
+    monkeypatch.setattr(cache_module, "code_fingerprint", loss_edited)
+    assert cache_module.staleness(old.key.as_record()) == ["code of graspsr_lib.grasp.loss changed"]
 
 
 @pytest.mark.parametrize(("field", "value", "message"), [

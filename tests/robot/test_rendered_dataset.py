@@ -89,6 +89,9 @@ def test_cache_is_reused_and_keyed_by_parameters(tiny_root, monkeypatch):
     monkeypatch.setenv("GRASPSR_CACHE_DIR", str(tiny_root.parent.parent))
     stamp = (tiny_root / "manifest.json").stat().st_mtime_ns
     assert rd.rendered_dataset_root(TINY) == tiny_root and rd.is_built(TINY)
+    assert tiny_root.parent.name == "rendered_dataset" and tiny_root.name == TINY.cache_key()
+    assert json.loads((tiny_root / "key.json").read_text())["digest"] == rd.dataset_key(TINY).digest
+    assert rd.read_manifest(tiny_root)["cache_key"] == TINY.cache_key() and "version" not in rd.read_manifest(tiny_root)
     assert rd.build_rendered_dataset(TINY, progress=False) == tiny_root
     assert (tiny_root / "manifest.json").stat().st_mtime_ns == stamp
     assert replace(TINY, seed=1).cache_key() != TINY.cache_key()

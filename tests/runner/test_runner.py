@@ -106,7 +106,9 @@ def test_misspelled_parameter_fails_before_any_kernel(monkeypatch: pytest.Monkey
     def no_kernel(*args, **kwargs):
         raise AssertionError("a kernel was started")
 
-    monkeypatch.setattr(execute.papermill, "execute_notebook", no_kernel)
+    import papermill
+
+    monkeypatch.setattr(papermill, "execute_notebook", no_kernel)
     first = nbs.discover()[0]
     code = cli.main(["run", first.name, "--profile", "smoke", "-p", "sedd", "1"])
     err = capsys.readouterr().err

@@ -206,3 +206,95 @@ def test_read_refuses_other_files(tmp_path: Path) -> None:
     animated = _save(tmp_path, "anim.gif", frames[0], save_all=True, append_images=frames[1:])
     with pytest.raises(ValueError, match=r"anim\.gif.*2 frames"):
         read_image(animated)
+
+
+# --- Broken and too-small images name the file (issue 10, item 7) ---------------------------------------------
+
+
+def _png_bytes(shape: tuple[int, ...], seed: int = 0) -> bytes:
+    import io
+
+    buffer = io.BytesIO()
+    Image.fromarray(np.random.default_rng(seed).integers(0, 256, shape, dtype=np.uint8)).save(buffer, format="PNG")
+    return buffer.getvalue()
+
+
+@pytest.mark.parametrize("cut", ["empty", "header", "half", "before_end"])
+def test_truncated_png_is_refused_naming_the_file(tmp_path: Path, cut: str) -> None:
+    from graspsr_lib.sr.datasets import ImageReadError
+
+    data = _png_bytes((40, 40, 3))
+    keep = {"empty": 0, "header": 30, "half": len(data) // 2, "before_end": len(data) - 12}[cut]
+    path = tmp_path / "0801.png"
+    path.write_bytes(data[:keep])
+    with pytest.raises(ImageReadError, match=r"0801\.png: (empty file|not a readable|truncated or corrupt)"):
+        read_image(path)
+    assert issubclass(ImageReadError, ValueError)  # callers (the CLI) that catch ValueError report it cleanly
+    path.write_bytes(data)
+    assert read_image(path).shape == (40, 40, 3)
+
+
+def test_corrupt_png_data_is_refused_naming_the_file(tmp_path: Path) -> None:
+    from graspsr_lib.sr.datasets import ImageReadError
+
+    data = bytearray(_png_bytes((40, 40, 3)))
+    data[len(data) // 2: len(data) // 2 + 64] = bytes(64)
+    path = tmp_path / "baby.png"
+    path.write_bytes(bytes(data))
+    with pytest.raises(ImageReadError, match=r"baby\.png: truncated or corrupt"):
+        read_image(path)
+
+
+def test_min_size_names_the_file_its_size_and_the_size_expected(tmp_path: Path) -> None:
+    from graspsr_lib.sr.datasets import ImageTooSmallError
+
+    path = tmp_path / "0001.png"
+    path.write_bytes(_png_bytes((5, 6, 3)))
+    assert read_image(path, min_size=5).shape == (5, 6, 3)
+    with pytest.raises(ImageTooSmallError, match=r"0001\.png is 6x5 px \(width x height\); expected at least "
+                                                 r"8x8 px for the x8 pyramid"):
+        read_image(path, min_size=8, needed_for="the x8 pyramid")
+    with pytest.raises(ImageTooSmallError, match=r"expected at least 7x4 px"):  # (height, width) = (4, 7)
+        read_image(path, min_size=(4, 7))
+    assert read_image(path, min_size=(5, 6)).shape == (5, 6, 3)
+
+
+def test_read_pair_checks_scale_patch_and_alignment_naming_files(tmp_path: Path) -> None:
+    from graspsr_lib.sr.datasets import ImageTooSmallError, SRPair, read_pair
+
+    hr_path, lr_path = tmp_path / "HR" / "baby.png", tmp_path / "LR_bicubic" / "X4" / "babyx4.png"
+    for path, shape in ((hr_path, (40, 48, 3)), (lr_path, (10, 12, 3))):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(_png_bytes(shape))
+    pair = SRPair("baby", hr_path, (lr_path,), 4)
+    hr, (lr,) = read_pair(pair, patch=10)
+    assert hr.shape == (40, 48, 3) and lr.shape == (10, 12, 3)
+    with pytest.raises(ImageTooSmallError, match=r"babyx4\.png is 12x10 px .*at least 11x11 px for a 11x11 LR"):
+        read_pair(pair, patch=11)
+    lr_path.write_bytes(_png_bytes((10, 11, 3)))
+    with pytest.raises(ValueError, match=r"babyx4\.png is 11x10 px; expected 12x10 px, 1/4 of its HR image .*"
+                                         r"baby\.png \(48x40 px\)"):
+        read_pair(pair)
+    hr_path.write_bytes(_png_bytes((3, 40, 3)))
+    with pytest.raises(ImageTooSmallError, match=r"baby\.png is 40x3 px .*at least 4x4 px for x4"):
+        read_pair(pair)
+    unaligned = SRPair("baby", tmp_path / "HR" / "baby.png", (lr_path,), 4, aligned=False)
+    hr_path.write_bytes(_png_bytes((40, 48, 3)))
+    assert read_pair(unaligned)[1][0].shape == (10, 11, 3)  # mild / difficult inputs are not size-checked
+
+
+def test_too_small_div2k_image_names_the_file(tmp_path: Path) -> None:
+    from graspsr_lib.sr import experiments as ex
+    from graspsr_lib.sr.datasets import ImageTooSmallError
+
+    for split, image_id, shape in (("train", 1, (6, 7, 3)), ("valid", 801, (48, 48, 3))):
+        folder = tmp_path / f"DIV2K_{split}_HR"
+        folder.mkdir()
+        (folder / f"{image_id:04d}.png").write_bytes(_png_bytes(shape))
+    with pytest.raises(ImageTooSmallError, match=r"DIV2K_train_HR/0001\.png is 7x6 px .*at least 8x8 px"):
+        ex.load_sr_data(tmp_path, n_train=0, n_eval=1, seed=0)
+    (tmp_path / "DIV2K_train_HR" / "0001.png").write_bytes(_png_bytes((16, 16, 3)))
+    (tmp_path / "DIV2K_valid_HR" / "0801.png").write_bytes(_png_bytes((32, 48, 3)))
+    with pytest.raises(ImageTooSmallError, match=r"DIV2K_valid_HR/0801\.png is 48x32 px .*at least 40x40 px "
+                                                 r"for evaluation images"):
+        ex.load_sr_data(tmp_path, n_train=0, n_eval=1, seed=0)

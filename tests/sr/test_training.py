@@ -158,12 +158,17 @@ def test_cached_module_trains_once_then_loads(pairs, tmp_path: Path) -> None:
 
     config = tiny_config()
     first = cached_module(config, load_pairs, "pairs-v1", cache_root=tmp_path, progress=False)
-    folder = tmp_path / config.fingerprint("pairs-v1")
-    assert first.path == folder
-    assert sorted(p.name for p in folder.iterdir()) == ["config.json", "history.csv", "module.json", "weights.pt"]
-    assert not (tmp_path / f".{first.fingerprint}.work").exists()
+    folder = tmp_path / "sr_module" / config.fingerprint("pairs-v1")[:16]
+    assert first.path == folder == training.module_folder(tmp_path, first.fingerprint)
+    assert sorted(p.name for p in folder.iterdir()) == ["config.json", "history.csv", "key.json", "module.json",
+                                                        "weights.pt"]
+    assert not (tmp_path / "sr_module" / f".{first.fingerprint[:16]}.work").exists()
     metadata = json.loads((folder / "module.json").read_text())
     assert metadata["data_fingerprint"] == "pairs-v1" and metadata["iterations_done"] == 6
+    assert metadata["kind"] == "sr_module" and metadata["fingerprint"] == first.fingerprint
+    key = json.loads((folder / "key.json").read_text())
+    assert key["digest"] == first.fingerprint and key["inputs"]["files"] == {"pairs": "pairs-v1"}
+    assert "graspsr_lib.sr.networks.edsr" in key["inputs"]["code"]
 
     second = cached_module(config, load_pairs, "pairs-v1", cache_root=tmp_path, progress=False)
     assert calls == [1], "the second call must load the cached module, not train"

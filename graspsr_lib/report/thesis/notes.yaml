@@ -54,7 +54,7 @@ table_2_1:
       an Intel i7-7700K, so times measured on other hardware are not comparable.
     - >-
       The thesis says Cornell has 855 images of 240 objects. The release holds 885 images (see
-      protocols.md). The table does not say how objects were assigned to folds.
+      docs/protocols.md). The table does not say how objects were assigned to folds.
     - >-
       The thesis's bold "best" marks are not transcribed; they are inconsistent (96.4 is bold beside
       96.6).
@@ -183,7 +183,7 @@ table_3_1:
   caveats:
     - >-
       PSNR is read as RGB (all channels) on DIV2K validation images, using the EDSR-family convention
-      shave = scale + 6 (protocols.md). The thesis states neither the channel nor the shave.
+      shave = scale + 6 (docs/protocols.md). The thesis states neither the channel nor the shave.
     - >-
       The thesis says it used 10 images (0801-0810). Yet the bicubic values 31.01 / 26.66 / 24.51 equal
       the EDSR paper's values over all 100 validation images.

@@ -1,0 +1,77 @@
+"""The argument parsers of the ``detect`` and ``upscale`` subcommands (argparse code lives in ``runner/``).
+
+They are defined here, without importing the detector or SR code (torch, OpenCV), so that ``graspsr
+--help`` starts fast; the CLI imports :func:`graspsr_lib.grasp.detect.run_detect` and
+:func:`graspsr_lib.sr.upscale.run_upscale` only when the subcommand runs. The few constants the help
+texts need are repeated here; ``tests/runner/test_commands.py`` checks they equal the library's.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+#: As ``graspsr_lib.grasp.detect``: the notebook that trains the default detector, and its file name.
+DETECT_TRAINING_NOTEBOOK = "03_cornell_grasp_detection"
+DEFAULT_CHECKPOINT_NAME = "ours360.pt"
+#: As ``graspsr_lib.grasp.crop.CROP_SIZE_PX``: the side of the centred window ``detect`` searches, pixels.
+DETECT_WINDOW_PX = 360
+#: As ``graspsr_lib.sr.upscale.CHAIN_SCALES``: the factors of the trained EMBSR chains.
+CHAIN_SCALES: tuple[int, ...] = (2, 4, 8)
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1 (``--tile 0`` or ``--top-k 0`` is refused, not read as the default)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is not a positive integer (expected >= 1)")
+    return value
+
+
+def non_negative_int(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} is negative (expected >= 0)")
+    return value
+
+
+def add_detect_command(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``detect RGB [DEPTH] [--checkpoint PATH] [--top-k K] [--out-dir DIR]`` (run by ``run_detect``)."""
+    parser = subparsers.add_parser(
+        "detect", help="grasps for your own RGB(-D) image from a trained detector",
+        description=f"Grasps for your own RGB(-D) image. As in the Cornell test protocol, only the centred "
+                    f"{DETECT_WINDOW_PX}x{DETECT_WINDOW_PX} window of a larger image is searched (an image "
+                    f"smaller than {DETECT_WINDOW_PX} in a side is used whole); the grasps are given in the "
+                    "whole image's pixel coordinates. Writes <stem>_grasps.json and <stem>_grasps.png.")
+    parser.add_argument("rgb", type=Path, help="8-bit RGB image (PNG, JPEG, ...)")
+    parser.add_argument("depth", type=Path, nargs="?", default=None,
+                        help="depth: float TIFF in metres or 16-bit PNG in millimetres (RG-D detectors)")
+    parser.add_argument("--checkpoint", type=Path, default=None,
+                        help=f"detector checkpoint file (default: the default profile's {DEFAULT_CHECKPOINT_NAME} "
+                             f"from {DETECT_TRAINING_NOTEBOOK})")
+    parser.add_argument("--top-k", type=positive_int, default=5, help="grasps kept after NMS (>= 1)")
+    parser.add_argument("--out-dir", type=Path, default=None, help="where the JSON and PNG go (default: beside RGB)")
+    return parser
+
+
+def add_upscale_command(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``upscale IMAGE --scale N [--no-self-ensemble] [--out PATH]`` (run by ``run_upscale``)."""
+    parser = subparsers.add_parser("upscale", help="upscale your own image with a trained EMBSR chain")
+    parser.add_argument("image", type=Path, help="8-bit image file (PNG, JPEG, ...)")
+    parser.add_argument("--scale", type=int, required=True, choices=CHAIN_SCALES, help="upscaling factor")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="output PNG (default <image stem>_embsr_x<scale>.png beside the image)")
+    parser.add_argument("--no-self-ensemble", action="store_true",
+                        help="one pass per module instead of the 8-variant geometric self-ensemble (8x faster)")
+    parser.add_argument("--profile", default="default", help="profile whose trained chain to use")
+    parser.add_argument("--tile", type=positive_int, default=None,
+                        help="tile side in LR pixels, >= 1 (default: the chain's)")
+    parser.add_argument("--overlap", type=non_negative_int, default=None,
+                        help="tile overlap in LR pixels, >= 0 (default: the chain's)")
+    return parser
