@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from graspsr_lib import paths
-from graspsr_lib.report.benchmarks import write_benchmark
+from graspsr_lib.common.benchmarks import write_benchmark
 
 #: Modules ``import graspsr_lib.runner.cli`` must not load (each costs seconds or hundreds of MB).
 HEAVY_MODULES: tuple[str, ...] = ("torch", "torchvision", "papermill", "scipy", "jupyter_client", "nbformat",

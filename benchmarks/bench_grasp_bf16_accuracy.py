@@ -41,7 +41,7 @@ from graspsr_lib.grasp.detector import GraspDetector, load_checkpoint
 from graspsr_lib.grasp.metric import THESIS_JACCARD_THRESHOLDS, rectangle_metric_at_thresholds
 from graspsr_lib.grasp.rectangles import angle_difference
 from graspsr_lib.grasp.training import LoadedImage, accuracy, evaluation_samples, load_images, predict_top1
-from graspsr_lib.report.benchmarks import write_benchmark
+from graspsr_lib.common.benchmarks import write_benchmark
 from graspsr_lib.robot.rendered_dataset import RenderedDatasetParams, build_rendered_dataset, is_built
 
 NAME = "grasp_bf16_accuracy"

@@ -15,7 +15,7 @@ from typing import Callable
 import numpy as np
 from threadpoolctl import threadpool_info
 
-from graspsr_lib.report.benchmarks import write_benchmark
+from graspsr_lib.common.benchmarks import write_benchmark
 from graspsr_lib.common.provenance import machine, package_versions
 from graspsr_lib.sr.resize import imresize, imresize_uint8
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from graspsr_lib.grasp.metric import rectangle_metric
 from graspsr_lib.grasp.rectangles import angle_difference, corners_to_grasp, grasp_to_corners, jaccard
-from graspsr_lib.report.benchmarks import write_benchmark
+from graspsr_lib.common.benchmarks import write_benchmark
 from graspsr_lib.common.provenance import machine
 
 TARGET_PAIRS_PER_S = 100_000

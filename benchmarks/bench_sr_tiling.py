@@ -27,7 +27,7 @@ from typing import Any
 
 from graspsr_lib import paths
 from graspsr_lib.common import provenance
-from graspsr_lib.report.benchmarks import write_benchmark
+from graspsr_lib.common.benchmarks import write_benchmark
 
 SCRIPT = paths.REPO_ROOT / "benchmarks" / "bench_sr_tiling.py"
 OUTPUT = paths.RESULTS_DIR / "benchmarks" / "sr_tiling.json"

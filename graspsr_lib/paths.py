@@ -140,6 +140,18 @@ def _parent_is_usable() -> bool:
     return REPO_ROOT.parent != Path(REPO_ROOT.anchor)
 
 
+def _near_repository(resolved: Path) -> str | None:
+    """``resolved`` relative to the repository, or as ``../<path>`` inside its parent folder, else ``None``."""
+    in_repo = _relative(resolved, REPO_ROOT)
+    if in_repo is not None:
+        return in_repo
+    if _parent_is_usable():
+        in_parent = _relative(resolved, REPO_ROOT.parent)
+        if in_parent is not None:
+            return "../" + in_parent
+    return None
+
+
 def display_path(path: os.PathLike[str] | str) -> str:
     """``path`` as it is written to results/: never an absolute or machine-specific path.
 
@@ -159,13 +171,9 @@ def display_path(path: os.PathLike[str] | str) -> str:
     in_cache = _relative(resolved, _cache_root())
     if in_cache is not None:
         return CACHE_PREFIX + in_cache
-    in_repo = _relative(resolved, REPO_ROOT)
-    if in_repo is not None:
-        return in_repo
-    if _parent_is_usable():
-        in_parent = _relative(resolved, REPO_ROOT.parent)
-        if in_parent is not None:
-            return "../" + in_parent
+    near = _near_repository(resolved)
+    if near is not None:
+        return near
     for env, prefix in ((DATA_DIR_ENV, "data-dir:"), (REFERENCE_DIR_ENV, "reference-dir:")):
         chosen = os.environ.get(env)
         inside = _relative(resolved, Path(chosen).expanduser().resolve()) if chosen else None
@@ -181,11 +189,5 @@ def kernel_path(path: os.PathLike[str] | str) -> str:
     inside its parent folder, else absolute. Not for records: see :func:`display_path`.
     """
     resolved = Path(path).expanduser().resolve()
-    in_repo = _relative(resolved, REPO_ROOT)
-    if in_repo is not None:
-        return in_repo
-    if _parent_is_usable():
-        in_parent = _relative(resolved, REPO_ROOT.parent)
-        if in_parent is not None:
-            return "../" + in_parent
-    return str(resolved)
+    near = _near_repository(resolved)
+    return near if near is not None else str(resolved)

@@ -19,7 +19,6 @@ waits for the first and then finds the entry. Work in progress (resumable checkp
 from __future__ import annotations
 
 import hashlib
-import importlib.metadata
 import json
 import math
 import shutil
@@ -33,6 +32,7 @@ from graspsr_lib import paths
 from graspsr_lib.common.atomic import atomic_write_text, fsync_folder
 from graspsr_lib.common.fingerprint import code_fingerprint
 from graspsr_lib.common.locks import file_lock
+from graspsr_lib.common.provenance import package_versions
 
 #: Packages whose versions can change the numbers an artefact holds.
 NUMERICS_PACKAGES: tuple[str, ...] = ("torch", "torchvision", "numpy", "scipy", "opencv-python-headless",
@@ -58,17 +58,6 @@ def _plain(value: Any, where: str) -> Any:
     if callable(item):
         return _plain(item(), where)
     raise TypeError(f"cache key: {where} is a {type(value).__name__} ({value!r}); expected JSON values")
-
-
-def package_versions(names: Iterable[str] = NUMERICS_PACKAGES) -> dict[str, str | None]:
-    """Installed version of each distribution in ``names`` (``None`` when absent)."""
-    versions: dict[str, str | None] = {}
-    for name in names:
-        try:
-            versions[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            versions[name] = None
-    return versions
 
 
 @dataclass(frozen=True)

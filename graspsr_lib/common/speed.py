@@ -35,9 +35,9 @@ from pathlib import Path
 from typing import Any, Iterator, Literal
 
 from graspsr_lib import paths
-from graspsr_lib.common.atomic import atomic_write_text
+from graspsr_lib.common.benchmarks import write_benchmark
 from graspsr_lib.common.cpu import cpu_capabilities
-from graspsr_lib.common.provenance import git_state, machine, package_versions
+from graspsr_lib.common.provenance import git_state
 
 Version = Literal["before", "after"]
 VERSIONS: tuple[Version, Version] = ("before", "after")
@@ -391,19 +391,12 @@ def write_comparison(name: str, result: Mapping[str, Any], *, out_dir: Path | No
     """Write ``result`` to ``<out_dir>/<name>.json`` (default ``results/benchmarks/``) with provenance.
 
     ``result`` is a :func:`compare_commits` dict, or a record whose ``cases`` maps case names to such
-    dicts. The file has the layout of ``graspsr_lib.report.benchmarks.write_benchmark`` (the record plus
+    dicts. The file has the layout of ``graspsr_lib.common.benchmarks.write_benchmark`` (the record plus
     ``provenance``: git state, packages, machine), written atomically.
     """
-    if not name or "/" in name or name.startswith("."):
-        raise ValueError(f"name={name!r}: expected a plain file stem such as 'before_after_example'")
     cases = result.get("cases")
     if not (_is_comparison(result) or (isinstance(cases, Mapping) and cases
                                        and all(_is_comparison(c) for c in cases.values()))):
         raise ValueError(f"comparison {name!r}: expected a compare_commits result (naming the before and after "
                          "commits) or a record whose 'cases' are such results")
-    if "provenance" in result:
-        raise ValueError(f"comparison {name!r}: 'provenance' is added by write_comparison, not by the caller")
-    out = (paths.RESULTS_DIR / "benchmarks" if out_dir is None else Path(out_dir)) / f"{name}.json"
-    full = {**result, "provenance": {"git": git_state(), "packages": package_versions(), "machine": machine()}}
-    atomic_write_text(out, json.dumps(full, indent=2, default=str) + "\n")
-    return out
+    return write_benchmark(name, result, out_dir=out_dir)

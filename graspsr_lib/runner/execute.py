@@ -144,6 +144,32 @@ def results_folder(results_root: Path, results_name: str) -> Path:
     return Path(results_root) / results_name
 
 
+@contextmanager
+def _kernel_environment(roles: DataRoles) -> Iterator[None]:
+    """``$GRASPSR_DATA_DIR`` / ``$GRASPSR_REFERENCE_DIR`` set to the run's folders while its kernel runs.
+
+    The kernel inherits them, so :func:`paths.display_path` records files of a data or reference folder
+    outside the repository as ``data-dir:<path>`` / ``reference-dir:<path>`` (distinct names), not as
+    ``<outside>/<file name>``; with ``--no-reference`` the reference variable is unset. The runner's own
+    environment is restored afterwards.
+    """
+    chosen = {paths.DATA_DIR_ENV: roles.data_dir, paths.REFERENCE_DIR_ENV: roles.reference_dir}
+    saved = {name: os.environ.get(name) for name in chosen}
+    try:
+        for name, folder in chosen.items():
+            if folder is None:  # --no-reference: the kernel must not find one through the environment
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = str(folder)
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
 def run_notebook(spec: NotebookSpec, profile: Profile, user_parameters: dict[str, Any], roles: DataRoles,
                  *, results_root: Path = paths.RESULTS_DIR, dry_run: bool = False,
                  results_name: str | None = None, progress_bar: bool | None = None,
@@ -193,10 +219,11 @@ def _run_locked(spec: NotebookSpec, profile: Profile, user_parameters: dict[str,
     executed = staging / f"{spec.name}.ipynb"
     started = time.perf_counter()
     try:
-        papermill.execute_notebook(
-            str(spec.path), str(executed), parameters=parameters, kernel_name=KERNEL_NAME,
-            cwd=str(paths.REPO_ROOT), progress_bar=sys.stderr.isatty() if progress_bar is None else progress_bar,
-            start_timeout=KERNEL_START_TIMEOUT_S, request_save_on_cell_execute=True)
+        with _kernel_environment(roles):
+            papermill.execute_notebook(
+                str(spec.path), str(executed), parameters=parameters, kernel_name=KERNEL_NAME,
+                cwd=str(paths.REPO_ROOT), progress_bar=sys.stderr.isatty() if progress_bar is None else progress_bar,
+                start_timeout=KERNEL_START_TIMEOUT_S, request_save_on_cell_execute=True)
         if not (staging / MANIFEST_FILE).is_file():
             raise NotebookError(f"{spec.name} finished without writing {MANIFEST_FILE} (it must call run.finish())")
     except (Exception, KeyboardInterrupt) as exc:

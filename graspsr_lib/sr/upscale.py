@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import torch
 from PIL import Image
+from PIL.PngImagePlugin import PngInfo
 
 from graspsr_lib import paths
 from graspsr_lib.common.atomic import atomic_write_text, atomic_write_with, fsync_folder
@@ -47,6 +48,8 @@ EXPORT_FOLDER = "embsr_weights"
 TRAINING_NOTEBOOK = "04_div2k_sr"
 DEFAULT_TILE = 256
 DEFAULT_OVERLAP = 16
+#: Text chunk of an upscaled PNG holding its provenance (JSON: scale, tiling, chain, staleness warnings).
+PROVENANCE_PNG_KEY = "graspsr-provenance"
 
 
 def chains_manifest_path(profile: str) -> Path:
@@ -260,7 +263,9 @@ def upscale_file(
     """Upscale the image file ``input_path`` by ``scale`` (2, 4 or 8) with the trained EMBSR chain.
 
     Writes an 8-bit RGB PNG of ``scale`` times the input size to ``output_path`` (default:
-    ``<input stem>_embsr_x<scale>.png`` beside the input, written atomically) and returns its path.
+    ``<input stem>_embsr_x<scale>.png`` beside the input, written atomically) and returns its path. The
+    PNG's text chunk :data:`PROVENANCE_PNG_KEY` records the scale, tiling, the chain read and its staleness
+    warnings (JSON).
     ``tile`` (>= 1) and ``overlap`` (>= 0), in LR pixels, default (``None``) to those the chain was
     evaluated with. ``progress``: a progress bar of the network passes on stderr (:func:`chain_progress`).
 
@@ -285,7 +290,11 @@ def upscale_file(
     with chain_progress(chain, chain_passes(chain, image.shape[:2], tile=tile, overlap=overlap), enabled=progress):
         out = run_chain(chain, image, tile=tile, overlap=overlap, device=device)
     png = Image.fromarray(np.ascontiguousarray(out), mode="RGB")
-    atomic_write_with(target, lambda handle: png.save(handle, format="PNG"))
+    metadata = PngInfo()
+    metadata.add_text(PROVENANCE_PNG_KEY, json.dumps({
+        "scale": scale, "self_ensemble": self_ensemble, "tile": tile, "overlap": overlap,
+        "chain": record.get("source"), "warnings": record.get("warnings", [])}, sort_keys=True))
+    atomic_write_with(target, lambda handle: png.save(handle, format="PNG", pnginfo=metadata))
     return target
 
 

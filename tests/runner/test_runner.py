@@ -193,3 +193,22 @@ def test_data_roles_resolution(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
         execute.DataRoles.resolve(None, str(tmp_path / "nope"), no_reference=False)
     monkeypatch.setenv(paths.REFERENCE_DIR_ENV, str(tmp_path))
     assert execute.DataRoles.resolve(None, None, False).reference_dir_origin == f"${paths.REFERENCE_DIR_ENV}"
+
+
+def test_kernel_environment_names_the_run_folders_and_is_restored(tmp_path, monkeypatch):
+    from graspsr_lib import paths
+    from graspsr_lib.runner.execute import DataRoles, _kernel_environment
+
+    monkeypatch.setenv(paths.REFERENCE_DIR_ENV, "/somewhere/else")
+    monkeypatch.delenv(paths.DATA_DIR_ENV, raising=False)
+    roles = DataRoles(tmp_path / "data", "--data-dir", None, "--no-reference")
+    with _kernel_environment(roles):
+        import os
+
+        assert os.environ[paths.DATA_DIR_ENV] == str(tmp_path / "data")
+        assert paths.REFERENCE_DIR_ENV not in os.environ
+        assert paths.display_path(tmp_path / "data" / "cornell" / "a.png") == "data-dir:cornell/a.png"
+    import os
+
+    assert paths.DATA_DIR_ENV not in os.environ
+    assert os.environ[paths.REFERENCE_DIR_ENV] == "/somewhere/else"

@@ -8,38 +8,24 @@ from pathlib import Path
 
 import pytest
 import torch
+from PIL import Image
 
 from graspsr_lib import paths
 from graspsr_lib.common.checkpoints import CheckpointError
 from graspsr_lib.sr import upscale
 from graspsr_lib.sr.embedded import load_embedded
 from graspsr_lib.sr.embsr import EMBSRConfig, ImageSet, embsr_chain, train_track1
-from graspsr_lib.sr.training import TrainConfig
+from tests.sr.tiny import tiny_embsr_config
 
 PROFILE = "unit-test-export"
 REPO_RESULTS = paths.RESULTS_DIR
-
-
-def tiny_config() -> EMBSRConfig:
-    common = dict(batch_size=2, patch=4, iterations=2, lr=1e-3, lr_milestones=(), threads=1, checkpoint_every=2)
-    return EMBSRConfig(
-        sr_module=TrainConfig(network="edsr_pp", network_kwargs={"n_resblocks": 1, "n_feats": 4}, scale=2, **common),
-        denoiser=TrainConfig(network="dnresnet", network_kwargs={"n_resblocks": 1, "n_feats": 4}, scale=1, **common),
-        fine_tune_iterations=1, fine_tune_lr=1e-3, tile=64, overlap=4)
-
-
-@pytest.fixture()
-def isolated(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    monkeypatch.setenv(paths.CACHE_DIR_ENV, str(tmp_path / "cache"))
-    monkeypatch.setattr(paths, "RESULTS_DIR", tmp_path / "results")
-    return tmp_path
 
 
 @pytest.fixture()
 def exported(isolated: Path) -> Path:
     """Tiny chains trained into the temporary cache and exported for ``PROFILE``; returns the export folder."""
     hr = load_embedded("astronaut")[100:196, 150:246].copy()
-    modules = train_track1(ImageSet.from_images({"a": hr}), tiny_config(),
+    modules = train_track1(ImageSet.from_images({"a": hr}), tiny_embsr_config(),
                            cache_root=paths.cache_dir() / "sr_modules", progress=False)
     chains = {s: embsr_chain(modules, s) for s in (2, 4, 8)}
     upscale.export_chains(chains, upscale.export_dir(PROFILE), profile=PROFILE, tile=64, overlap=4)
@@ -105,3 +91,16 @@ def test_the_committed_exports_still_load_with_the_warning(tmp_path: Path, monke
         chain, record = upscale.load_trained_chain(8, profile="default")
     assert len(chain.modules) == 3 and record["source"].endswith("embsr_weights/chains.json")
     assert record["warnings"] and all("graspsr run 04_div2k_sr --profile default" in w for w in record["warnings"])
+
+
+def test_an_upscaled_png_records_the_staleness_warnings(exported: Path, tmp_path: Path) -> None:
+    chain_record = json.loads((exported / "chains.json").read_text())["chains"]["2"]["modules"]
+    (exported / chain_record[0]["fingerprint"] / "key.json").unlink()
+    source = tmp_path / "small.png"
+    Image.fromarray(load_embedded("astronaut")[:24, :24].copy()).save(source)
+    with pytest.warns(upscale.StaleChainWarning):
+        written = upscale.upscale_file(source, tmp_path / "big.png", scale=2, self_ensemble=False, profile=PROFILE)
+    recorded = json.loads(Image.open(written).text[upscale.PROVENANCE_PNG_KEY])
+    assert recorded["scale"] == 2 and recorded["self_ensemble"] is False
+    assert len(recorded["warnings"]) == 1 and "records no cache key" in recorded["warnings"][0]
+    assert "graspsr run 04_div2k_sr" in recorded["warnings"][0]

@@ -17,31 +17,15 @@ from graspsr_lib.runner.commands import add_upscale_command
 from graspsr_lib.sr import upscale
 from graspsr_lib.sr.embedded import load_embedded
 from graspsr_lib.sr.embsr import EMBSRConfig, ImageSet, embsr_chain, run_chain, train_track1
-from graspsr_lib.sr.training import TrainConfig
+from tests.sr.tiny import tiny_embsr_config
 
 PROFILE = "unit-test-profile"
-
-
-def tiny_config() -> EMBSRConfig:
-    common = dict(batch_size=2, patch=4, iterations=2, lr=1e-3, lr_milestones=(), threads=1, checkpoint_every=2)
-    return EMBSRConfig(
-        sr_module=TrainConfig(network="edsr_pp", network_kwargs={"n_resblocks": 1, "n_feats": 4}, scale=2, **common),
-        denoiser=TrainConfig(network="dnresnet", network_kwargs={"n_resblocks": 1, "n_feats": 4}, scale=1, **common),
-        fine_tune_iterations=1, fine_tune_lr=1e-3, tile=64, overlap=4)
-
-
-@pytest.fixture()
-def isolated(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    """Cache and results folders under ``tmp_path``."""
-    monkeypatch.setenv(paths.CACHE_DIR_ENV, str(tmp_path / "cache"))
-    monkeypatch.setattr(paths, "RESULTS_DIR", tmp_path / "results")
-    return tmp_path
 
 
 @pytest.fixture()
 def chains(isolated: Path) -> dict:
     hr = load_embedded("astronaut")[100:196, 150:246].copy()
-    config = tiny_config()
+    config = tiny_embsr_config()
     modules = train_track1(ImageSet.from_images({"a": hr}), config, cache_root=paths.cache_dir() / "sr_modules",
                            progress=False)
     return {s: embsr_chain(modules, s) for s in (2, 4, 8)}
