@@ -36,8 +36,8 @@ import torch
 from graspsr_lib import paths
 from graspsr_lib.grasp.cornell import find_cornell_root, load_cornell
 from graspsr_lib.grasp.crop import CroppedSample
-from graspsr_lib.grasp.detect import TRAINING_NOTEBOOK, default_checkpoint
-from graspsr_lib.grasp.detector import GraspDetector, load_checkpoint
+from graspsr_lib.grasp.detect import TRAINING_NOTEBOOK, default_checkpoint, load_committed_detector
+from graspsr_lib.grasp.detector import GraspDetector
 from graspsr_lib.grasp.metric import THESIS_JACCARD_THRESHOLDS, rectangle_metric_at_thresholds
 from graspsr_lib.grasp.rectangles import angle_difference
 from graspsr_lib.grasp.training import LoadedImage, accuracy, evaluation_samples, load_images, predict_top1
@@ -156,7 +156,7 @@ def main() -> None:
     if not checkpoint.is_file():
         parser.error(f"no detector checkpoint at {checkpoint}: run `graspsr run {TRAINING_NOTEBOOK} --profile "
                      f"{args.profile}` first (it saves the transfer Ours(360) there), or pass --checkpoint")
-    loaded = load_checkpoint(checkpoint)
+    loaded = load_committed_detector(checkpoint)
     try:
         sets = evaluation_images(args.rendered_dataset, loaded.model.config.channels, args.max_images)
     except BenchmarkInputError as error:
@@ -168,6 +168,7 @@ def main() -> None:
     training_record = loaded.extra.get("record", {})
     n_real = result["sets"].get("real", {}).get("n_images", 0)
     record = {
+        "weights_warnings": loaded.warnings,
         "description": __doc__.splitlines()[0],
         "checkpoint": paths.display_path(checkpoint),
         "detector": loaded.model.config.describe(),

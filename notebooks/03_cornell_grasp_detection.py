@@ -151,7 +151,8 @@ rendered_images = images if cornell is rendered else dict(enumerate(load_images(
 # ## Cross-validation (Table 2.1)
 #
 # Every fold trains a fresh detector (seeded), selects its epoch on the validation objects, and scores the
-# test fold. Trained models are cached by a hash of their spec, training config and data.
+# test fold. Trained models are cached by a key of their spec, training config, data files, seed, package
+# versions and the code that trains them (`docs/cache.md`): a change of the code retrains, never reuses.
 
 # %%
 claim_labels = {row.label() for row in ex.CLAIM_ROWS}

@@ -30,7 +30,8 @@
 # * **Caveats of the thesis's columns** (`docs/protocols.md`): its DIV2K bicubic values
 #   (31.01 / 26.66 / 24.51) are the EDSR paper's 100-image values although it says it used 10 images
 #   (0801-0810); its "EDSR" column is likely EDSR+ (self-ensembled), so it is put beside our EDSR+.
-# * Every module is cached by a fingerprint of its settings and data; `05_ntire2018_tracks` reuses them.
+# * Every module is cached by a key of its settings, data, seed, package versions and code (`docs/cache.md`);
+#   `05_ntire2018_tracks` reuses them.
 
 # %% tags=["parameters"]
 profile: str = "default"  # profile name (set by the runner)

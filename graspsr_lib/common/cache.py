@@ -67,6 +67,8 @@ class CacheKey:
     kind: str
     inputs: dict[str, Any]
     digest: str
+    #: The entry modules whose import closure is ``inputs["code"]`` (recorded so staleness can redo it).
+    entries: tuple[str, ...] = ()
 
     @property
     def short(self) -> str:
@@ -75,7 +77,8 @@ class CacheKey:
 
     def as_record(self) -> dict[str, Any]:
         """The key as written to ``key.json``."""
-        return {"format": KEY_FORMAT, "kind": self.kind, "digest": self.digest, "inputs": self.inputs}
+        return {"format": KEY_FORMAT, "kind": self.kind, "digest": self.digest, "entries": list(self.entries),
+                "inputs": self.inputs}
 
 
 def make_key(kind: str, *, entries: Iterable[str], config: Mapping[str, Any],
@@ -84,6 +87,7 @@ def make_key(kind: str, *, entries: Iterable[str], config: Mapping[str, Any],
              packages: Iterable[str] = NUMERICS_PACKAGES) -> CacheKey:
     """The key of an artefact of ``kind`` produced by the code of ``entries`` (module names) from ``config``,
     input ``files`` (``{name: sha256}``), ``seeds`` and ``parents`` (``{role: parent digest}``)."""
+    entries = tuple(sorted(set(entries)))
     if not kind or not all(part.isidentifier() for part in kind.split("/")):
         raise ValueError(f"cache kind {kind!r}: expected identifiers joined by '/'")
     inputs = {
@@ -96,7 +100,7 @@ def make_key(kind: str, *, entries: Iterable[str], config: Mapping[str, Any],
         "code": code_fingerprint(entries),
     }
     canonical = json.dumps(inputs, sort_keys=True, separators=(",", ":"), allow_nan=False)
-    return CacheKey(kind, inputs, hashlib.sha256(canonical.encode("utf-8")).hexdigest())
+    return CacheKey(kind, inputs, hashlib.sha256(canonical.encode("utf-8")).hexdigest(), entries)
 
 
 def key_differences(a: Mapping[str, Any], b: Mapping[str, Any], prefix: str = "") -> list[str]:
@@ -218,12 +222,17 @@ def staleness(record: Mapping[str, Any]) -> list[str]:
         return [f"key format {record.get('format')!r}, expected {KEY_FORMAT}"]
     reasons: list[str] = []
     recorded_code = inputs.get("code") or {}
+    # The closure is recomputed from the recorded entry modules when the record names them (so a module
+    # the entry no longer imports counts too); older records: from every module they list.
+    entries = record.get("entries") or list(recorded_code)
     try:
-        current_code = code_fingerprint(recorded_code)
+        current_code = code_fingerprint(entries)
     except ModuleNotFoundError as exc:
         return [str(exc)]
-    reasons += [f"code of {m} changed" for m in sorted(recorded_code) if current_code.get(m) != recorded_code[m]]
+    reasons += [f"code of {m} changed" for m in sorted(recorded_code)
+                if m in current_code and current_code[m] != recorded_code[m]]
     reasons += [f"code of {m} is now imported" for m in sorted(set(current_code) - set(recorded_code))]
+    reasons += [f"code of {m} is no longer imported" for m in sorted(set(recorded_code) - set(current_code))]
     recorded_packages = inputs.get("packages") or {}
     current_packages = package_versions(recorded_packages)
     reasons += [f"{name} {recorded_packages[name]} -> {current_packages[name]}"
@@ -256,6 +265,9 @@ def prune(root: Path | None = None, *, dry_run: bool = False) -> list[CacheEntry
     removed = [entry for entry in list_entries(root) if entry.stale]
     if not dry_run:
         for entry in removed:
-            shutil.rmtree(entry.folder, ignore_errors=True)
+            # The entry's own lock: a process loading or publishing it right now finishes first.
+            with file_lock(entry.folder.with_name(f".{entry.folder.name}.lock"), wait=True,
+                           what=f"cache entry {entry.kind}/{entry.folder.name}"):
+                shutil.rmtree(entry.folder, ignore_errors=True)
     return removed
 

@@ -7,9 +7,10 @@ from pathlib import Path
 from typing import Any
 
 from graspsr_lib.common.atomic import atomic_write_text, recover_folder
+from graspsr_lib.common.locks import LockHeld, file_lock
+from graspsr_lib.report.layout import FAILED_FOLDER, notebook_lock_path
 from graspsr_lib.report.run import MANIFEST_FILE
 
-FAILED_FOLDER = "failed"
 
 #: Tables and figures in the order the thesis presents them.
 THESIS_ORDER: tuple[str, ...] = (
@@ -40,10 +41,20 @@ def collect_outputs(profile_dir: Path, notebook_order: list[str]) -> list[dict[s
     return [entry for _, entry in ranked]
 
 
-def recover_published(profile_dir: Path, notebook_order: list[str]) -> None:
-    """Put back every notebook folder that a kill during a folder swap left aside (as ``graspsr run`` does)."""
+def recover_published(profile_dir: Path, notebook_order: list[str]) -> list[str]:
+    """Put back every notebook folder that a kill during a folder swap left aside (as ``graspsr run`` does).
+
+    A notebook whose run is in progress (its lock held) is left alone: its swap may be under way. Returns
+    those notebooks.
+    """
+    running = []
     for notebook in notebook_order:
-        recover_folder(profile_dir / notebook)
+        try:
+            with file_lock(notebook_lock_path(profile_dir, notebook), wait=False, what=f"notebook {notebook}"):
+                recover_folder(profile_dir / notebook)
+        except LockHeld:
+            running.append(notebook)
+    return running
 
 
 def _utc(timestamp: float) -> str:

@@ -51,6 +51,7 @@ import numpy as np
 import pybullet as p
 
 from graspsr_lib import paths
+from graspsr_lib.common.atomic import atomic_write_text
 
 ARM_URDF_RESOURCE = "assets/arm/dobot_magician.urdf"
 ISO9283_RP_PER_SIGMA_3D = 3.62
@@ -323,8 +324,7 @@ def shipped_urdf_path() -> Path:
 
 def write_magician_urdf(path: Path, spec: MagicianSpec = MAGICIAN) -> Path:
     """Write :func:`magician_urdf` of ``spec`` to ``path``; return ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(magician_urdf(spec))
+    atomic_write_text(path, magician_urdf(spec))
     return path
 
 

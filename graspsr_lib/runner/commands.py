@@ -3,7 +3,7 @@
 They are defined here, without importing the detector or SR code (torch, OpenCV), so that ``graspsr
 --help`` starts fast; the CLI imports :func:`graspsr_lib.grasp.detect.run_detect` and
 :func:`graspsr_lib.sr.upscale.run_upscale` only when the subcommand runs. The few constants the help
-texts need are repeated here; ``tests/runner/test_commands.py`` checks they equal the library's.
+texts need are repeated here; ``tests/runner/test_cli.py`` checks they equal the library's.
 """
 from __future__ import annotations
 

@@ -27,11 +27,11 @@ from typing import Any
 from graspsr_lib import paths
 from graspsr_lib.common.atomic import atomic_write_text, recover_folder, replace_folder
 from graspsr_lib.common.locks import file_lock
+from graspsr_lib.report.layout import LOCKS_FOLDER, notebook_lock_path
 from graspsr_lib.paths import display_path
 from graspsr_lib.runner.notebooks import NotebookError, NotebookSpec
 from graspsr_lib.runner.profiles import Profile, resolve_parameters
 
-LOCKS_FOLDER = ".locks"
 STAGING_FOLDER = ".staging"
 KERNEL_NAME = "python3"
 KERNEL_START_TIMEOUT_S = 300
@@ -107,11 +107,6 @@ def _publish_executed(executed: Path, destination: Path) -> None:
     executed.unlink()
 
 
-def notebook_lock_path(profile_dir: Path, notebook: str) -> Path:
-    """``<profile_dir>/.locks/<notebook>.lock``: the lock one run of ``notebook`` holds."""
-    return profile_dir / LOCKS_FOLDER / f"{notebook}.lock"
-
-
 def _clear_staging(profile_dir: Path, notebook: str) -> None:
     """Remove what killed runs of ``notebook`` left in ``.staging`` (call only while holding its lock)."""
     staging_root = profile_dir / STAGING_FOLDER
@@ -170,6 +165,15 @@ def _kernel_environment(roles: DataRoles) -> Iterator[None]:
                 os.environ[name] = value
 
 
+def _profile_file_record(profile: Profile) -> dict[str, str] | None:
+    """Where the profile's values came from: its file (display path) and the file's sha256."""
+    from graspsr_lib.common.provenance import sha256_file
+
+    if profile.path is None:
+        return None
+    return {"path": display_path(profile.path), "sha256": sha256_file(Path(profile.path))}
+
+
 def run_notebook(spec: NotebookSpec, profile: Profile, user_parameters: dict[str, Any], roles: DataRoles,
                  *, results_root: Path = paths.RESULTS_DIR, dry_run: bool = False,
                  results_name: str | None = None, progress_bar: bool | None = None,
@@ -194,7 +198,7 @@ def _run_locked(spec: NotebookSpec, profile: Profile, user_parameters: dict[str,
     import papermill
 
     from graspsr_lib.common.provenance import git_state, machine, package_versions
-    from graspsr_lib.report.build import FAILED_FOLDER
+    from graspsr_lib.report.layout import FAILED_FOLDER
     from graspsr_lib.report.run import MANIFEST_FILE, RUN_FILE
 
     recover_folder(profile_dir / spec.name)
@@ -240,6 +244,7 @@ def _run_locked(spec: NotebookSpec, profile: Profile, user_parameters: dict[str,
     atomic_write_text(staging / "run.json", json.dumps({
         "notebook": spec.name, "profile": profile.name, "dry_run": dry_run, "status": "ok",
         "wall_time_s": round(wall, 3), "parameters": recorded, "data_roles": roles.as_record(),
+        "profile_file": _profile_file_record(profile),
         "git": git_state(), "packages": package_versions(), "machine": machine()},
         indent=2, sort_keys=True) + "\n")
     (staging / RUN_FILE).unlink()

@@ -96,12 +96,18 @@ def load_profile(name: str, profiles_dir: Path = paths.PROFILES_DIR) -> Profile:
     return _read_profile(path, name)
 
 
-def load_profile_file(path: Path) -> Profile:
-    """Read the explicit profile file ``path``; its name (the file stem) must be a profile name."""
+def load_profile_file(path: Path, profiles_dir: Path = paths.PROFILES_DIR) -> Profile:
+    """Read the explicit profile file ``path``; its name (the file stem) must be a profile name, and not
+    the name of another file of ``profiles_dir`` (its results would mix with that profile's)."""
     path = Path(path)
     if not path.is_file():
         raise NotebookError(f"--profile-file {path}: no such file (expected a profile YAML file)")
     name = check_profile_name(path.stem, origin=f"--profile-file {path}: name")
+    shipped = Path(profiles_dir) / f"{name}.yaml"
+    if shipped.is_file() and shipped.resolve() != path.resolve():
+        raise NotebookError(f"--profile-file {path}: its name {name!r} is that of the profile {shipped}, and its "
+                            f"results would go to the same results/{name}/ folder; rename the file "
+                            f"(or use --profile {name})")
     return _read_profile(path, name)
 
 

@@ -45,10 +45,12 @@ import torch
 
 from graspsr_lib.common.fingerprint import code_fingerprint
 from graspsr_lib.sr.datasets import div2k_pairs, read_image
+from graspsr_lib.sr.metrics import quantize_8bit
 from graspsr_lib.sr.degradations import TRACK_SETTINGS, DegradationParams, degrade_image
 from graspsr_lib.sr.patches import ImagePair
 from graspsr_lib.sr.protocol import Rounding, bicubic_downscale, modcrop
 from graspsr_lib.sr.registration import DEFAULT_MAX_SHIFT_PX, register
+from graspsr_lib.sr.resize import imresize
 from graspsr_lib.sr.tiling import upscale_image
 from graspsr_lib.sr.training import TrainConfig, TrainedModule, cached_module, fine_tune
 
@@ -197,6 +199,22 @@ def pyramid_level(hr: np.ndarray, scale: int, *, multiple: int, rounding: Roundi
     if cropped.shape[0] == 0 or cropped.shape[1] == 0:
         raise ValueError(f"pyramid_level: image of shape {hr.shape} is smaller than {multiple} x {multiple}")
     return cropped if scale == 1 else bicubic_downscale(cropped, scale, rounding=rounding)
+
+
+def bicubic_upscale(lr: np.ndarray, scale: int) -> np.ndarray:
+    """MATLAB-bicubic ``lr`` x ``scale`` in float, rounded to 8 bit."""
+    return quantize_8bit(imresize(lr, scale))
+
+
+def pyramid_pairs(hr_set: ImageSet, scale: int, *, patch: int, rounding: Rounding, pre_upsample: bool
+                  ) -> list[ImagePair]:
+    """Pairs of a single network at ``scale``: ``(bicubic LR, HR)`` or, pre-upsampled (SRCNN, VDSR),
+    ``(bicubic LR upscaled back by bicubic, HR)``; HR cropped to a multiple of ``scale``."""
+    lr_patch = max(1, math.ceil(patch / scale)) if pre_upsample else patch
+    pairs = step_pairs(hr_set, (scale, 1), patch=lr_patch, multiple=scale, rounding=rounding)[0]
+    if not pre_upsample:
+        return pairs
+    return [(bicubic_upscale(lr, scale), hr) for lr, hr in pairs]
 
 
 def step_pairs(

@@ -40,9 +40,11 @@ from graspsr_lib.sr.embsr import (
     DEGRADED_SCALE,
     Chain,
     DegradedSet,
+    bicubic_upscale,
     EMBSRConfig,
     ImageSet,
     crop_border,
+    pyramid_pairs,
     real_track_inputs,
     recipe_fingerprint,
     register_track_inputs,
@@ -62,7 +64,6 @@ from graspsr_lib.sr.networks import NETWORKS, count_parameters
 from graspsr_lib.sr.patches import ImagePair
 from graspsr_lib.sr.protocol import Rounding, bicubic_baseline, bicubic_downscale, modcrop
 from graspsr_lib.sr.registration import register
-from graspsr_lib.sr.resize import imresize
 from graspsr_lib.common.cache import KEY_FILE
 from graspsr_lib.sr.training import MODULE_FILE, MODULE_KIND, TrainConfig, TrainedModule, cached_module
 
@@ -408,11 +409,6 @@ class SRMethod:
         return sum(count_parameters(m.model) for m in self.modules)
 
 
-def bicubic_upscale(lr: np.ndarray, scale: int) -> np.ndarray:
-    """MATLAB-bicubic ``lr`` x ``scale`` in float, rounded to 8 bit."""
-    return quantize_8bit(imresize(lr, scale))
-
-
 def bicubic_method(scale: int) -> SRMethod:
     return SRMethod("Bicubic", scale, lambda lr: bicubic_upscale(lr, scale))
 
@@ -495,17 +491,6 @@ def not_run_rows(methods: Sequence[str], scales: Sequence[int], reason: str) -> 
     """Rows of a table that could not be computed: NaN values and ``note = "not run: <reason>"``."""
     return pd.DataFrame([{"scale": s, "method": m, "psnr_db": math.nan, "ssim": math.nan, "note": f"not run: {reason}"}
                          for s in scales for m in methods])
-
-
-def pyramid_pairs(hr_set: ImageSet, scale: int, *, patch: int, rounding: Rounding, pre_upsample: bool
-                  ) -> list[ImagePair]:
-    """Pairs of a single network at ``scale``: ``(bicubic LR, HR)`` or, pre-upsampled (SRCNN, VDSR),
-    ``(bicubic LR upscaled back by bicubic, HR)``; HR cropped to a multiple of ``scale``."""
-    lr_patch = max(1, math.ceil(patch / scale)) if pre_upsample else patch
-    pairs = step_pairs(hr_set, (scale, 1), patch=lr_patch, multiple=scale, rounding=rounding)[0]
-    if not pre_upsample:
-        return pairs
-    return [(bicubic_upscale(lr, scale), hr) for lr, hr in pairs]
 
 
 def train_single_network(network: str, scale: int, data: SRData, settings: SRSettings, *,

@@ -58,6 +58,10 @@ from graspsr_lib.sr.patches import DEFAULT_PATCH, ImagePair, PatchSampler, pairs
 MODULE_KIND = "sr_module"
 """Cache kind of a trained SR module (also recorded as ``kind`` in its ``module.json``)."""
 TRAINING_ENTRY = "graspsr_lib.sr.training"
+#: Where the training pairs of every module are made (by name only: it imports this module). Its code is
+#: part of every module key, so a change in how pairs are made (degradations, registration, resize,
+#: pyramid levels) makes every module stale, in ``graspsr cache ls`` too.
+PAIRS_ENTRY = "graspsr_lib.sr.embsr"
 """The module whose import closure (networks, patches, ...) is the code fingerprint of every SR module."""
 CHECKPOINT_KIND = "sr_module_resume"
 """``kind`` of the resumable training checkpoint (:mod:`graspsr_lib.common.checkpoints`)."""
@@ -176,14 +180,14 @@ def module_key(config: TrainConfig, data_fingerprint: str, parent: str | None = 
     """The cache key of the module ``config`` trains on the pairs of ``data_fingerprint``.
 
     ``parent``: the key digest (``TrainedModule.fingerprint``) of the module fine-tuning starts from.
-    Kind :data:`MODULE_KIND`; entries ``[TRAINING_ENTRY]``; config :meth:`TrainConfig.identity`; files
+    Kind :data:`MODULE_KIND`; entries ``[TRAINING_ENTRY, PAIRS_ENTRY]``; config :meth:`TrainConfig.identity`; files
     ``{"pairs": data_fingerprint}``; seeds ``{"seed": config.seed}``; parents ``{"parent": parent}``.
     """
     if not isinstance(data_fingerprint, str) or not data_fingerprint:
         raise ValueError(f"data_fingerprint must be a non-empty string, got {data_fingerprint!r}")
     if parent is not None and (not isinstance(parent, str) or not parent):
         raise ValueError(f"parent must be a module fingerprint (non-empty string) or None, got {parent!r}")
-    return make_key(MODULE_KIND, entries=[TRAINING_ENTRY], config=config.identity(),
+    return make_key(MODULE_KIND, entries=[TRAINING_ENTRY, PAIRS_ENTRY], config=config.identity(),
                     files={"pairs": data_fingerprint}, seeds={"seed": config.seed},
                     parents={"parent": parent} if parent is not None else {})
 

@@ -147,3 +147,15 @@ def test_staleness_and_prune(tmp_path, monkeypatch):
 
 def test_unknown_key_format_is_stale():
     assert staleness({"format": 0}) and staleness({}) == [f"key format None, expected {cache_mod.KEY_FORMAT}"]
+
+
+def test_a_module_the_entry_no_longer_imports_makes_it_stale(tmp_path):
+    cache = Cache(tmp_path)
+    folder, _ = cache.get_or_build(_key(), _build)
+    record = json.loads((folder / "key.json").read_text())
+    assert record["entries"] == ENTRY and staleness(record) == []
+    record["inputs"]["code"]["graspsr_lib.grasp.metric"] = "0" * 64  # imported when the entry was made
+    assert staleness(record) == ["code of graspsr_lib.grasp.metric is no longer imported"]
+    del record["inputs"]["code"]["graspsr_lib.grasp.metric"]
+    del record["inputs"]["code"]["graspsr_lib.grasp.rectangles"]
+    assert staleness(record) == ["code of graspsr_lib.grasp.rectangles is now imported"]

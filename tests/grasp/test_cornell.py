@@ -132,6 +132,19 @@ def _tiny_root(tmp_path: Path, cornell_reference: Path, ids: tuple[int, ...] = (
     return root
 
 
+def _synthetic_root(tmp_path: Path, ids: tuple[int, ...] = (100, 101)) -> Path:
+    """A generated Cornell-layout folder holding images ``ids`` (no reference data needed: runs in CI)."""
+    from tests.grasp.test_training import write_tiny_cornell
+
+    root = write_tiny_cornell(tmp_path / "cornell")
+    for path in (root / "01").iterdir():
+        if int(path.name[3:7]) not in ids:
+            path.unlink()
+    lines = [l for l in (root / "z.txt").read_text().splitlines() if int(l.split()[0]) in ids]
+    _write(root / "z.txt", "\n".join(lines) + "\n")
+    return root
+
+
 def test_tiny_copy_loads(tmp_path: Path, cornell_reference: Path) -> None:
     root = _tiny_root(tmp_path, cornell_reference)
     dataset = CornellDataset.from_root(root)
@@ -314,24 +327,23 @@ def test_infinite_corner_is_refused_naming_file_and_line(tmp_path: Path) -> None
         read_rectangles(path)
 
 
-def test_corner_far_outside_inside_a_dataset_stops_the_listing(tmp_path: Path, cornell_reference: Path) -> None:
-    root = _tiny_root(tmp_path, cornell_reference)
+def test_corner_far_outside_inside_a_dataset_stops_the_listing(tmp_path: Path) -> None:
+    root = _synthetic_root(tmp_path)
     _write(root / "01" / "pcd0101cpos.txt", "-99999 1e9\n1 1\n2 2\n3 3\n")
     with pytest.raises(CornellFormatError, match=r"pcd0101cpos\.txt:1: corner '-99999 1e9'"):
         CornellDataset.from_root(root)
 
 
 @pytest.mark.parametrize("name", ["pcd0101d.tiff", "pcd0101r.png"])
-def test_zero_byte_image_or_depth_file_is_refused_naming_it(tmp_path: Path, cornell_reference: Path,
-                                                            name: str) -> None:
-    root = _tiny_root(tmp_path, cornell_reference)
+def test_zero_byte_image_or_depth_file_is_refused_naming_it(tmp_path: Path, name: str) -> None:
+    root = _synthetic_root(tmp_path)
     (root / "01" / name).write_bytes(b"")
     with pytest.raises(CornellFormatError, match=rf"{name}: empty file \(0 bytes\)"):
         CornellDataset.from_root(root)
 
 
-def test_truncated_or_foreign_image_files_are_refused_naming_them(tmp_path: Path, cornell_reference: Path) -> None:
-    root = _tiny_root(tmp_path, cornell_reference)
+def test_truncated_or_foreign_image_files_are_refused_naming_them(tmp_path: Path) -> None:
+    root = _synthetic_root(tmp_path)
     tiff, png = root / "01" / "pcd0101d.tiff", root / "01" / "pcd0101r.png"
     tiff_bytes, png_bytes = tiff.read_bytes(), png.read_bytes()
     tiff.write_bytes(tiff_bytes[: len(tiff_bytes) // 2])

@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pandas as pd
 import pytest
 
 from graspsr_lib.report import run as run_module
-from graspsr_lib.report.build import latest_failures, report_markdown
+from graspsr_lib.report.build import latest_failures, recover_published, report_markdown
+from graspsr_lib.report.layout import notebook_lock_path
 from graspsr_lib.report.run import RUN_FILE, Run, open_run
 from graspsr_lib.runner import cli
 from tests.runner.toys import toy_notebooks
@@ -42,6 +45,27 @@ def test_report_recovers_an_interrupted_folder_swap(tmp_path: Path, notebooks: P
     md = (profile_dir / "REPORT.md").read_text()
     assert "Not run" not in md and "## Table 2.1: toy_table" in md
     assert (published / "manifest.json").is_file() and not (profile_dir / ".01_toy.old").exists()
+
+
+def test_report_leaves_the_swap_of_a_running_notebook_alone(tmp_path: Path) -> None:
+    profile_dir = tmp_path / "results" / "toyp"
+    published = _publish(profile_dir)
+    aside = profile_dir / ".01_toy.old"
+    os.replace(published, aside)  # a run between the two renames of replace_folder, holding its lock
+    lock = notebook_lock_path(profile_dir, "01_toy")
+    holder = subprocess.Popen([sys.executable, "-c", (
+        "import time; from graspsr_lib.common.locks import file_lock\n"
+        f"with file_lock({str(lock)!r}, wait=False, what='run'):\n"
+        "    print('held', flush=True); time.sleep(30)")], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        assert recover_published(profile_dir, ["01_toy"]) == ["01_toy"]
+        assert aside.is_dir() and not published.exists()
+    finally:
+        holder.kill()
+        holder.wait(10)
+    assert recover_published(profile_dir, ["01_toy"]) == []
+    assert (published / "manifest.json").is_file() and not aside.exists()
 
 
 def test_report_of_an_unknown_profile_is_refused_and_creates_nothing(tmp_path: Path, notebooks: Path,

@@ -99,3 +99,13 @@ def test_results_dir_that_is_a_file_is_a_clear_error(tmp_path: Path, monkeypatch
     (tmp_path / "results" / "p").write_text("a file where the profile's folder goes")
     assert cli.main(["run", "01_toy", *args, "--results-dir", str(tmp_path / "results")]) == 2
     assert "is a file, not a folder" in capsys.readouterr().err
+
+
+def test_a_profile_file_named_like_a_shipped_profile_is_refused(tmp_path: Path) -> None:
+
+
+    copy = tmp_path / "default.yaml"
+    copy.write_text((paths.PROFILES_DIR / "default.yaml").read_text())
+    with pytest.raises(nbs.NotebookError, match=r"name 'default' is that of the profile .*default\.yaml.*rename"):
+        load_profile_file(copy)
+    assert load_profile_file(paths.PROFILES_DIR / "smoke.yaml").name == "smoke"  # the shipped file itself

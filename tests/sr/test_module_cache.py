@@ -75,7 +75,7 @@ def test_key_changes_with_config_data_parent_and_seed_but_not_execution_fields()
     assert base.kind == "sr_module" and base.digest == config.fingerprint("pairs-a")
     assert base.inputs["files"] == {"pairs": "pairs-a"} and base.inputs["seeds"] == {"seed": 3}
     assert base.inputs["parents"] == {} and "threads" not in base.inputs["config"]
-    assert base.inputs["code"] == code_fingerprint(["graspsr_lib.sr.training"])
+    assert base.inputs["code"] == code_fingerprint(["graspsr_lib.sr.training", "graspsr_lib.sr.embsr"])
     assert module_key(dataclasses.replace(config, threads=2, checkpoint_every=1), "pairs-a").digest == base.digest
     changed = {
         "lr": module_key(dataclasses.replace(config, lr=2e-3), "pairs-a"),
@@ -224,3 +224,17 @@ def test_cached_fingerprints_lists_complete_entries_by_their_full_digest(pairs, 
     module = cached_module(tiny_config(iterations=2), pairs, "pairs", cache_root=tmp_path, progress=False)
     (tmp_path / "sr_module" / ".0123456789abcdef.work").mkdir()
     assert cached_fingerprints(tmp_path) == {module.fingerprint}
+
+
+def test_the_code_that_makes_the_pairs_is_in_every_module_key() -> None:
+    from graspsr_lib.sr.training import TrainConfig, module_key
+
+    config = TrainConfig(network="edsr", network_kwargs={"n_resblocks": 1, "n_feats": 4}, scale=2, batch_size=2,
+                         patch=4, iterations=2)
+    code = module_key(config, "pairs-a").inputs["code"]
+    # pyramid levels, pre-upsampled pairs, degradations and registration: a change there is a new key and
+    # makes old entries stale (graspsr cache ls), as a change of the training loop does.
+    for module in ("graspsr_lib.sr.embsr", "graspsr_lib.sr.resize", "graspsr_lib.sr.degradations",
+                   "graspsr_lib.sr.registration", "graspsr_lib.sr.training"):
+        assert module in code
+    assert not any(m.startswith(("graspsr_lib.grasp", "graspsr_lib.robot", "graspsr_lib.report")) for m in code)
