@@ -59,7 +59,7 @@ def _pair_up(
         raise ValueError(
             f"ground_truths: expected one array of positive rectangles per prediction ({n}), got {len(ground_truths)}"
         )
-    counts = np.fromiter(map(len, ground_truths), dtype=np.int64, count=n)
+    counts = np.array(list(map(len, ground_truths)), dtype=np.int64).reshape(n)
     empty = np.flatnonzero(counts == 0)
     if empty.size:
         raise ValueError(
@@ -79,7 +79,9 @@ def _stack_uniform(ground_truths: Sequence[np.ndarray]) -> np.ndarray | None:
     if len(ground_truths) == 0:
         return np.zeros((0, 4, 2))
     try:
-        stacked = np.concatenate(ground_truths).astype(np.float64, copy=False)
+        # dtype given: numpy skips resolving a common type over every array (about half the time for
+        # 200 k single-rectangle arrays); integers and other floats are cast as astype would
+        stacked = np.concatenate(ground_truths, dtype=np.float64, casting="same_kind")
     except (ValueError, TypeError):
         return None
     if not np.isfinite(stacked).all():

@@ -18,7 +18,7 @@ _DEGENERATE_AREA = 1e-12
 """A quad whose area is below this fraction of its squared longest edge counts as zero-area."""
 _TOLERANCE = 1e-12
 """Slack, relative to the longest edge of a pair, of the inside and on-segment tests in :func:`jaccard`."""
-_CHUNK = 1024
+_CHUNK = 4096
 """Pairs per vectorised block in :func:`jaccard` (bounds the temporary memory)."""
 _NEXT = np.array([1, 2, 3, 0])
 """Index of the next corner round a quad."""
@@ -152,10 +152,13 @@ def jaccard(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     Returns:
         ``(N,)`` Jaccard index in ``[0, 1]``.
 
-    The intersection polygon is computed exactly (up to float rounding), without rasterisation: its
-    vertices are the corners of each quad lying inside the other and the crossings of their edges; they
-    are ordered by angle about their mean and measured with the shoelace formula (it agrees with shapely's
-    polygon overlay to 1e-9). Corners may run either way round and start at any corner. Rectangles that
+    The intersection area is computed exactly (up to float rounding), without rasterisation, by Green's
+    theorem: each edge of one quad is clipped to the other quad (Cyrus-Beck: an interval of the edge per
+    half-plane, no polygon is built or sorted), and the pieces inside sum to the area (it agrees with
+    shapely's polygon overlay to 1e-9 and with this function's earlier vertex-sorting form to 1e-12).
+    Pairs where a corner lies within the tolerance of the other quad's edge lines (shared or touching
+    edges) are recomputed with collinear edges decided explicitly. Corners may run either way round and
+    start at any corner. Rectangles that
     only share an edge or a corner give 0 (to rounding). A zero-area (degenerate) quad, e.g. a grasp with ``w = 0``, has
     Jaccard 0 with every quad, also with another degenerate one (a zero-area union defines 0).
     Non-convex or self-intersecting quads (corners out of order) and non-finite corners raise
@@ -187,8 +190,10 @@ def _jaccard_block(a: np.ndarray, b: np.ndarray, start: int, leading: tuple[int,
     """
     ax, ay = np.ascontiguousarray(a[:, :, 0].T), np.ascontiguousarray(a[:, :, 1].T)
     bx, by = np.ascontiguousarray(b[:, :, 0].T), np.ascontiguousarray(b[:, :, 1].T)
+    longest = []
     for name, x, y in (("a", ax, ay), ("b", bx, by)):
-        bad = _non_convex(x, y)
+        squared = _squared_edges(x, y)
+        bad = _non_convex(x, y, squared)
         if bad.any():
             first_bad = int(np.argmax(bad))
             index = tuple(int(i) for i in np.unravel_index(start + first_bad, leading))
@@ -197,9 +202,9 @@ def _jaccard_block(a: np.ndarray, b: np.ndarray, start: int, leading: tuple[int,
                 f"{name}: the quad of pair {index} is not convex: {corners}; expected the 4 corners in "
                 "order round the rectangle (either direction)"
             )
+        longest.append(np.sqrt(squared.max(axis=0)))
     # Work relative to a's centre in units of the pair's longest edge: the tolerances become relative.
-    longest_a = np.hypot(ax[_NEXT] - ax, ay[_NEXT] - ay).max(axis=0)
-    longest_b = np.hypot(bx[_NEXT] - bx, by[_NEXT] - by).max(axis=0)
+    longest_a, longest_b = longest
     scale = np.maximum(longest_a, longest_b)
     scale = np.where(scale > 0, scale, 1.0)
     origin_x, origin_y = ax.mean(axis=0), ay.mean(axis=0)
@@ -213,13 +218,18 @@ def _jaccard_block(a: np.ndarray, b: np.ndarray, start: int, leading: tuple[int,
         area_b <= _DEGENERATE_AREA * (longest_b / scale) ** 2
     )
 
-    a_in_b = _inside(ax, ay, bx, by, np.sign(signed_b))
-    b_in_a = _inside(bx, by, ax, ay, np.sign(signed_a))
-    cross_x, cross_y, crossing = _edge_crossings(ax, ay, bx, by)
-    points_x = np.concatenate([ax, bx, cross_x])  # (24, n)
-    points_y = np.concatenate([ay, by, cross_y])
-    valid = np.concatenate([a_in_b, b_in_a, crossing])
-    intersection = _convex_polygon_area(points_x, points_y, valid)
+    # Green's theorem: twice the intersection area is the sum of cross(start, end) over the pieces of
+    # a's edges inside b and of b's edges inside a, each quad's pieces taken counter-clockwise.
+    orient_a, orient_b = np.sign(signed_a), np.sign(signed_b)
+    twice, near_a = _clipped_edges_cross(ax, ay, bx, by, orient_b)
+    twice *= orient_a
+    from_b, near_b = _clipped_edges_cross(bx, by, ax, ay, orient_a)
+    twice += orient_b * from_b
+    careful = np.flatnonzero(near_a | near_b)
+    if careful.size:  # a corner within the tolerance of the other quad's edge lines: edges may be collinear
+        twice[careful] = _twice_intersection_careful(ax[:, careful], ay[:, careful], bx[:, careful],
+                                                     by[:, careful], orient_a[careful], orient_b[careful])
+    intersection = 0.5 * np.maximum(twice, 0.0)
 
     union = area_a + area_b - intersection
     ok = ~degenerate & (union > 0)
@@ -227,80 +237,102 @@ def _jaccard_block(a: np.ndarray, b: np.ndarray, start: int, leading: tuple[int,
     return np.clip(iou, 0.0, 1.0)
 
 
-def _non_convex(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+def _squared_edges(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Squared lengths ``(4, n)`` of the edges of quads ``(x, y)`` ``(4, n)`` (``np.hypot`` is far slower)."""
+    ex, ey = x[_NEXT] - x, y[_NEXT] - y
+    return ex * ex + ey * ey
+
+
+def _non_convex(x: np.ndarray, y: np.ndarray, squared: np.ndarray) -> np.ndarray:
     """``(n,)`` whether quads ``(x, y)`` ``(4, n)`` turn both ways (e.g. a bow-tie: corners out of order).
 
-    Turns below 1e-9 of the product of the edge lengths count as straight, so zero-area quads pass:
-    :func:`jaccard` gives them 0.
+    ``squared``: the squared edge lengths ``(4, n)`` (:func:`_squared_edges`). Turns below 1e-9 of the
+    product of the edge lengths count as straight, so zero-area quads pass: :func:`jaccard` gives them 0.
     """
     ex, ey = x[_NEXT] - x, y[_NEXT] - y
-    length = np.hypot(ex, ey)
     turn = ex * ey[_NEXT] - ey * ex[_NEXT]
-    slack = 1e-9 * length * length[_NEXT]
+    slack = 1e-9 * np.sqrt(squared * squared[_NEXT])
     return (turn > slack).any(axis=0) & (turn < -slack).any(axis=0)
 
 
-def _inside(px: np.ndarray, py: np.ndarray, qx: np.ndarray, qy: np.ndarray, orientation: np.ndarray) -> np.ndarray:
-    """Whether each point ``(px, py)`` ``(k, n)`` lies in the convex quad ``(qx, qy)`` ``(4, n)``, boundary included.
+def _edge_lines(qx: np.ndarray, qy: np.ndarray, orientation: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Edge vectors ``(ex, ey)`` of quad ``q`` ``(4, n)``, both times ``orientation`` (the sign of its
+    shoelace area), their lengths, and the ``offset`` with ``ex y - ey x - offset`` = ``|e_j|`` x (signed
+    distance of ``(x, y)`` from edge line ``j``, positive inside)."""
+    ex, ey = (qx[_NEXT] - qx) * orientation, (qy[_NEXT] - qy) * orientation
+    return ex, ey, np.sqrt(ex * ex + ey * ey), ex * qy - ey * qx
 
-    ``orientation`` ``(n,)`` is the sign of the quad's shoelace area; the test is the signed distance
-    to each edge line, which is non-negative on the inner side.
+
+def _clipped_edges_cross(px: np.ndarray, py: np.ndarray, qx: np.ndarray, qy: np.ndarray,
+                         orient_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sum ``(n,)`` of ``cross(start, end)`` of the pieces of the edges of quad ``p`` inside quad ``q``,
+    in ``p``'s corner order, and ``(n,)`` whether a corner of ``p`` lies within the tolerance of an edge
+    line of ``q`` (then edges may be collinear, which this sum does not handle: see
+    :func:`_twice_intersection_careful`).
+
+    ``p`` and ``q`` are ``(4, n)`` corner coordinates; ``orient_q`` the sign of ``q``'s shoelace area.
+    Edge ``i`` of ``p`` is ``P_i + t (P_{i+1} - P_i)``, ``t`` in ``[0, 1]``. With ``D_ij`` the distance
+    (times ``|e_j|``, positive inside) of ``P_i`` from edge line ``j`` of ``q``, a corner counts as
+    outside where ``D_ij < -``:data:`_TOLERANCE` ``|e_j|`` (the slack of the inside test), and the edge
+    is inside half-plane ``j`` for ``t >= D_ij / (D_ij - D_i+1,j)`` where its start is outside and for
+    ``t <= 1 - D_i+1,j / (D_i+1,j - D_ij)`` where its end is outside (Cyrus-Beck clipping);
+    the piece inside all four, ``[t_lo, t_hi]``, has ``cross(start, end) = (t_hi - t_lo) cross(P_i, P_i+1)``.
+    A parallel edge gives ``0/0`` (inside: ignored by ``fmax``/``fmin``) or ``-x/0`` (outside: empty).
     """
-    ex, ey = qx[_NEXT] - qx, qy[_NEXT] - qy
-    length = np.hypot(ex, ey)
-    factor = orientation / np.where(length > 0, length, 1.0)
-    normal_x, normal_y = -ey * factor, ex * factor  # (4, n), zero for a zero-length edge
-    offset = normal_x * qx + normal_y * qy
-    distance = normal_x[:, None] * px[None] + normal_y[:, None] * py[None] - offset[:, None]  # (4, k, n)
-    return distance.min(axis=0) >= -_TOLERANCE
+    ex, ey, length, offset = _edge_lines(qx, qy, orient_q)
+    distance = ex * py[:, None] - ey * px[:, None]  # [i, j]: corner i of p, edge line j of q: (4, 4, n)
+    distance -= offset
+    slack = _TOLERANCE * length
+    near = (np.abs(distance) <= slack).any(axis=(0, 1))
+    # No |D| within the slack outside the near pairs (recomputed by the caller), so there "outside by more
+    # than the slack" is plain D < 0.
+    below = np.minimum(distance, 0.0)
+    step = distance - distance[_NEXT]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_lo = np.fmax.reduce(below / step, axis=1)
+        t_hi = np.fmin.reduce(below[_NEXT] / step, axis=1)  # = -(1 - t) where the end is outside
+    np.fmax(t_lo, 0.0, out=t_lo)
+    np.fmin(t_hi, 0.0, out=t_hi)
+    t_hi += 1.0
+    piece = t_hi - t_lo
+    np.maximum(piece, 0.0, out=piece)
+    piece *= px * py[_NEXT] - py * px[_NEXT]
+    return piece.sum(axis=0), near
 
 
-def _edge_crossings(
-    ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Crossings ``(16, n)`` (x, y, valid) of every edge of quad ``a`` with every edge of quad ``b`` ``(4, n)``.
+def _twice_intersection_careful(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray,
+                                orient_a: np.ndarray, orient_b: np.ndarray) -> np.ndarray:
+    """Twice the intersection area ``(n,)`` of quads ``a``, ``b`` ``(4, n)`` whose edges may be collinear.
 
-    Parallel edges give no crossing (the ends of their overlap are corners found by :func:`_inside`). The
-    position along the edge of ``a`` comes from the line intersection; the position along the edge of
-    ``b`` is the projection of that point, which stays accurate for nearly parallel edges.
+    The sum of :func:`_clipped_edges_cross` with collinear edges (parallel to :data:`_TOLERANCE` and on
+    the other quad's edge line) decided explicitly: an edge of ``a`` collinear with an edge of ``b``
+    counts as inside that half-plane when the two run the same way round their quads (a shared boundary,
+    counted from ``a`` only) and as outside when they run opposite ways (quads touching from outside,
+    no area); an edge of ``b`` collinear with an edge of ``a`` always counts as outside.
     """
-    rx, ry = (ax[_NEXT] - ax)[:, None], (ay[_NEXT] - ay)[:, None]  # edge i of a: (4, 1, n)
-    sx, sy = (bx[_NEXT] - bx)[None], (by[_NEXT] - by)[None]  # edge j of b: (1, 4, n)
-    start_x, start_y = ax[:, None], ay[:, None]
-    offset_x, offset_y = bx[None] - start_x, by[None] - start_y  # (4, 4, n)
-    denominator = rx * sy - ry * sx
-    parallel = denominator == 0
-    t = (offset_x * sy - offset_y * sx) / np.where(parallel, 1.0, denominator)
-    x = start_x + t * rx
-    y = start_y + t * ry
-    s_squared = sx * sx + sy * sy
-    u = ((x - bx[None]) * sx + (y - by[None]) * sy) / np.where(s_squared > 0, s_squared, 1.0)
-    low, high = -_TOLERANCE, 1.0 + _TOLERANCE
-    valid = ~parallel & (t >= low) & (t <= high) & (u >= low) & (u <= high)
-    n = ax.shape[1]
-    return x.reshape(16, n), y.reshape(16, n), valid.reshape(16, n)
-
-
-def _convex_polygon_area(x: np.ndarray, y: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """Area ``(n,)`` of the convex polygon whose vertices are the ``valid`` points ``(x, y)`` ``(k, n)``.
-
-    The valid points all lie on the boundary of one convex polygon (duplicates allowed), so sorting
-    them by angle about their mean orders them round it. Invalid points are moved to the mean (the
-    origin of the shoelace sum) and sorted last, where their terms vanish; the closing edge from the
-    last valid point back to the first is added explicitly.
-    """
-    k, n = x.shape
-    count = valid.sum(axis=0)
-    inverse = 1.0 / np.maximum(count, 1)
-    dx = (x - (x * valid).sum(axis=0) * inverse) * valid
-    dy = (y - (y * valid).sum(axis=0) * inverse) * valid
-    angle = np.arctan2(dy, dx)
-    angle[~valid] = 4.0  # beyond pi: invalid points sort last
-    order = np.argsort(angle.T, axis=1)  # (n, k): sorting along contiguous rows is faster
-    order *= n
-    order += np.arange(n)[:, None]
-    sorted_x, sorted_y = dx.ravel()[order], dy.ravel()[order]
-    twice_area = (sorted_x[:, :-1] * sorted_y[:, 1:] - sorted_x[:, 1:] * sorted_y[:, :-1]).sum(axis=1)
-    rows, last = np.arange(n), np.maximum(count - 1, 0)
-    twice_area += sorted_x[rows, last] * sorted_y[:, 0] - sorted_x[:, 0] * sorted_y[rows, last]
-    return 0.5 * np.abs(twice_area)
+    total = np.zeros(ax.shape[1])
+    for px, py, qx, qy, orient_p, orient_q, from_a in ((ax, ay, bx, by, orient_a, orient_b, True),
+                                                       (bx, by, ax, ay, orient_b, orient_a, False)):
+        ex, ey, length, offset = _edge_lines(qx, qy, orient_q)
+        dx, dy = (px[_NEXT] - px) * orient_p, (py[_NEXT] - py) * orient_p  # counter-clockwise directions
+        distance = ex * py[:, None] - ey * px[:, None] - offset  # (4, 4, n)
+        slope = ex * (py[_NEXT] - py)[:, None] - ey * (px[_NEXT] - px)[:, None]
+        slack = _TOLERANCE * length
+        edge_length = np.hypot(dx, dy)[:, None]
+        collinear = (np.abs(slope) <= _TOLERANCE * length * edge_length) & (np.abs(distance) <= slack)
+        # a corner within the slack outside counts as on the line (as in the fast path)
+        distance = np.where((distance < 0) & (distance >= -slack), 0.0, distance)
+        if from_a:
+            inside = np.where((ex * dx[:, None] + ey * dy[:, None]) > 0, 1.0, -1.0)
+        else:
+            inside = -1.0
+        distance = np.where(collinear, inside, distance)
+        slope = np.where(collinear, 0.0, slope)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = -distance / slope
+        t_lo = np.maximum(np.where(slope > 0, t, 0.0).max(axis=1), 0.0)
+        t_hi = np.minimum(np.where(slope < 0, t, 1.0).min(axis=1), 1.0)
+        piece = np.maximum(t_hi - t_lo, 0.0)
+        piece[((slope == 0) & (distance < 0)).any(axis=1)] = 0.0
+        total += orient_p * (piece * (px * py[_NEXT] - py * px[_NEXT])).sum(axis=0)
+    return total
