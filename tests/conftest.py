@@ -1,11 +1,16 @@
 """Shared fixtures: the real reference subsets, skipped with a reason where absent."""
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 
 from graspsr_lib import paths
+
+# The CLI's --backend default is auto (time the runtimes once, export graphs): the suite pins torch, and the
+# backend tests (tests/*/test_export*.py, tests/common/test_onnx_runtime.py) ask for the others explicitly.
+os.environ.setdefault("GRASPSR_BACKEND", "torch")
 
 
 @pytest.fixture(scope="session")

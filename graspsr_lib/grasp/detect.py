@@ -144,8 +144,9 @@ def detection_window(shape: tuple[int, int], input_size: int) -> CropWindow:
     return evaluation_crop(shape, size=size, output_size=scaled)
 
 
-def detect_image(model: GraspDetector, rgb: np.ndarray, depth: np.ndarray | None, *, k: int = 5) -> Detections:
-    """The ``k`` most probable grasps (after NMS) of ``model`` on an image, in image pixels."""
+def detect_image(model: Any, rgb: np.ndarray, depth: np.ndarray | None, *, k: int = 5) -> Detections:
+    """The ``k`` most probable grasps (after NMS) of ``model`` on an image, in image pixels (``model``: a
+    :class:`GraspDetector` or an :class:`graspsr_lib.grasp.export.OnnxDetector`)."""
     if model.config.channels == "rgd" and depth is None:
         raise ValueError("this checkpoint is an RG-D detector: pass the DEPTH file as well")
     window = detection_window(rgb.shape[:2], model.config.input_size[0])
@@ -220,6 +221,9 @@ def _out_dir(given: Path | None, rgb: Path) -> Path:
 def run_detect(args: argparse.Namespace) -> int:
     """Run ``detect``: write ``<stem>_grasps.json`` and ``<stem>_grasps.png``; print their paths.
 
+    ``args.backend`` picks the runtime (:func:`graspsr_lib.grasp.export.detect_runner`); the JSON's
+    ``backend`` records which ran and why.
+
     Staleness warnings of the checkpoint go to stderr and into the JSON's ``warnings``.
     """
     try:
@@ -232,14 +236,18 @@ def run_detect(args: argparse.Namespace) -> int:
         model = committed.model
         rgb = read_rgb(args.rgb)
         depth = read_depth(args.depth, rgb.shape[:2]) if args.depth is not None else None
-        detections = detect_image(model, rgb, depth, k=args.top_k)
         window = detection_window(rgb.shape[:2], model.config.input_size[0])
+        from graspsr_lib.grasp.export import detect_runner
+
+        runner, choice = detect_runner(model, checkpoint, committed.extra, getattr(args, "backend", "torch"),
+                                       window.output_size)
+        detections = detect_image(runner, rgb, depth, k=args.top_k)
         out_dir = _out_dir(args.out_dir, args.rgb)
         json_path, png_path = out_dir / f"{args.rgb.stem}_grasps.json", out_dir / f"{args.rgb.stem}_grasps.png"
         atomic_write_text(json_path, json.dumps(detections_json(detections, image=args.rgb, checkpoint=checkpoint,
                                                                  model=model, window=window,
-                                                                 checkpoint_warnings=committed.warnings),
-                                         indent=1))
+                                                                 checkpoint_warnings=committed.warnings)
+                                         | {"backend": choice.as_record()}, indent=1))
         overlay_png(rgb, detections, png_path)
     except (FileNotFoundError, ValueError, OSError) as error:
         print(f"graspsr detect: error: {error}", file=sys.stderr)

@@ -223,14 +223,18 @@ def latency_ms(
     }
 
 
-def detect_in_window(model: GraspDetector, rgb: np.ndarray, depth: np.ndarray, window: CropWindow, *,
+def detect_in_window(model: Any, rgb: np.ndarray, depth: np.ndarray, window: CropWindow, *,
                      k: int = 5) -> Detections:
     """The ``k`` most probable grasps (after NMS) of ``model`` on the ``window`` of an image ``(H, W, 3)`` with
-    its depth ``(H, W)``, in the image's pixels (eval mode, no gradient, on the model's device)."""
+    its depth ``(H, W)``, in the image's pixels (eval mode, no gradient, on the model's device).
+
+    ``model``: a :class:`GraspDetector`, or any object with its ``config``, ``decode(raw)`` and a call
+    ``raw = model(x)`` (e.g. :class:`graspsr_lib.grasp.export.OnnxDetector`, run by ONNX Runtime or OpenVINO)."""
     sample = crop_sample(rgb, depth, np.zeros((0, 4, 2)), np.zeros((0, 4, 2)), window)
-    device = next(model.parameters()).device
+    device = next(model.parameters()).device if isinstance(model, nn.Module) else torch.device("cpu")
     x = torch.from_numpy(network_input(sample, model.config.channels))[None].to(device)
-    model.eval()
+    if isinstance(model, nn.Module):
+        model.eval()
     with torch.no_grad():
         decoded = model.decode(model(x))
     return multigrasp(decoded, k=k, window=window)[0]
@@ -241,12 +245,21 @@ class CropDetector:
 
     The crop is resized to the detector's input size (224 for "Ours 224", as in the thesis) with area
     interpolation; detections come back in the crop's pixels, most probable first (top-``k`` after NMS).
+    ``backend``: the runtime (``"torch"``, ``"onnxruntime"``, ``"openvino"``; see
+    :mod:`graspsr_lib.common.onnx_runtime`); another than torch runs the exported graph of ``model``
+    (``onnx_path``, exported now when ``None``). The trials stay on torch unless
+    :func:`graspsr_lib.grasp.export.trial_backend` found the identical top-k on every trial image.
     """
 
-    def __init__(self, model: GraspDetector, name: str, *, k: int = 5) -> None:
+    def __init__(self, model: GraspDetector, name: str, *, k: int = 5, backend: str = "torch",
+                 onnx_path: Any = None) -> None:
+        from graspsr_lib.grasp.export import backend_detector
+
         self.model = model.eval()
         self.name = name
         self.k = k
+        self.backend = backend
+        self.runner = backend_detector(self.model, backend, onnx_path)
 
     def detect(self, rgb: np.ndarray, depth: np.ndarray, k: int | None = None) -> Detections:
         """``rgb`` uint8 ``(S, S, 3)`` and ``depth`` float32 ``(S, S)`` metres of a square crop."""
@@ -255,4 +268,4 @@ class CropDetector:
         if depth.shape != rgb.shape[:2]:
             raise ValueError(f"depth of shape {depth.shape}; expected {rgb.shape[:2]}, the crop's (S, S)")
         window = CropWindow(0, 0, size=rgb.shape[0], output_size=self.model.config.input_size[0])
-        return detect_in_window(self.model, rgb, depth, window, k=self.k if k is None else k)
+        return detect_in_window(self.runner, rgb, depth, window, k=self.k if k is None else k)

@@ -8,6 +8,7 @@ texts need are repeated here; ``tests/runner/test_commands.py`` checks they equa
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 #: As ``graspsr_lib.grasp.detect``: the notebook that trains the default detector, and its file name.
@@ -17,6 +18,21 @@ DEFAULT_CHECKPOINT_NAME = "ours360.pt"
 DETECT_WINDOW_PX = 360
 #: As ``graspsr_lib.sr.upscale.CHAIN_SCALES``: the factors of the trained EMBSR chains.
 CHAIN_SCALES: tuple[int, ...] = (2, 4, 8)
+#: As ``graspsr_lib.common.onnx_runtime.BACKEND_CHOICES``: the runtimes ``--backend`` accepts.
+BACKEND_CHOICES: tuple[str, ...] = ("torch", "onnxruntime", "openvino", "auto")
+
+
+#: Environment variable giving ``--backend``'s default (``auto`` when unset); the test suite pins it to torch.
+BACKEND_ENV = "GRASPSR_BACKEND"
+
+
+def add_backend_option(parser: argparse.ArgumentParser) -> None:
+    """``--backend torch|onnxruntime|openvino|auto``; default ``$GRASPSR_BACKEND`` or ``auto`` (the fastest
+    measured here). A bad ``$GRASPSR_BACKEND`` is refused when the command runs, naming the variable."""
+    parser.add_argument("--backend", choices=BACKEND_CHOICES, default=os.environ.get(BACKEND_ENV, "auto"),
+                        help=f"inference runtime; auto (default, or ${BACKEND_ENV}) = the fastest available one, "
+                             "measured once per machine and model (recorded in the cache folder), torch when no "
+                             "other runs")
 
 
 def positive_int(text: str) -> int:
@@ -57,6 +73,7 @@ def add_detect_command(subparsers: argparse._SubParsersAction) -> argparse.Argum
                              f"from {DETECT_TRAINING_NOTEBOOK})")
     parser.add_argument("--top-k", type=positive_int, default=5, help="grasps kept after NMS (>= 1)")
     parser.add_argument("--out-dir", type=Path, default=None, help="where the JSON and PNG go (default: beside RGB)")
+    add_backend_option(parser)
     return parser
 
 
@@ -74,4 +91,24 @@ def add_upscale_command(subparsers: argparse._SubParsersAction) -> argparse.Argu
                         help="tile side in LR pixels, >= 1 (default: the chain's)")
     parser.add_argument("--overlap", type=non_negative_int, default=None,
                         help="tile overlap in LR pixels, >= 0 (default: the chain's)")
+    add_backend_option(parser)
+    return parser
+
+
+def add_export_command(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``export detector|sr ...`` (run by ``grasp.export.run_export_detector`` / ``sr.export.run_export_sr``)."""
+    parser = subparsers.add_parser("export", help="ONNX files (with sidecar JSON) of a detector or an EMBSR chain")
+    parser.add_argument("what", choices=["detector", "sr"], help="detector checkpoint or the EMBSR chain's modules")
+    parser.add_argument("--out-dir", type=Path, required=True, help="folder for the .onnx and .json files")
+    parser.add_argument("--checkpoint", type=Path, default=None,
+                        help=f"detector: checkpoint file (default: the default profile's {DEFAULT_CHECKPOINT_NAME})")
+    parser.add_argument("--scale", type=int, choices=CHAIN_SCALES, default=2, help="sr: the chain's factor")
+    parser.add_argument("--profile", default="default", help="sr: profile whose trained chain to export")
+    parser.add_argument("--int8", action="store_true",
+                        help="detector: also write an int8 copy (post-training static quantisation, calibrated "
+                             "on --calibration-dir); offered only on a CPU with VNNI")
+    parser.add_argument("--calibration-dir", type=Path, default=None,
+                        help="detector --int8: folder of TRAINING images (PNG/JPEG, the centred window is used)")
+    parser.add_argument("--allow-slow-int8", action="store_true",
+                        help="detector --int8 on a CPU without VNNI (slower than fp32; to measure accuracy)")
     return parser
