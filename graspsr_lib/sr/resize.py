@@ -26,8 +26,7 @@ float route with one final rounding differs by one grey level at 10-15% of their
 Set5 x8 files match the float route bit for bit.
 
 Each dimension is resized by one sparse (out, in) weight matrix built from the weights and index
-matrices of MATLAB's ``contributions``; a 2K RGB image takes about a second or two per call
-(``benchmarks/bench_matlab_bicubic.py``).
+matrices of MATLAB's ``contributions`` (``benchmarks/bench_matlab_bicubic.py`` times a 2K RGB image).
 """
 from __future__ import annotations
 
@@ -148,10 +147,11 @@ def imresize(
     (2, 3)
     """
     array = _as_float_image(image)
+    finite = np.issubdtype(np.asarray(image).dtype, np.integer)  # and so stays finite through both passes
     scales, out_shape = _scales_and_shape(array.shape[:2], scale, output_shape)
     result = array
     for axis in _dimension_order(scales):
-        result = _resize_axis(result, axis, out_shape[axis], scales[axis], kernel, antialiasing)
+        result = _resize_axis(result, axis, out_shape[axis], scales[axis], kernel, antialiasing, finite=finite)
     return result
 
 
@@ -170,12 +170,15 @@ def imresize_uint8(
     array = np.asarray(image)
     if array.dtype != np.uint8:
         raise TypeError(f"imresize_uint8: expected a uint8 image, got dtype {array.dtype}")
-    result = _as_float_image(array)
-    scales, out_shape = _scales_and_shape(result.shape[:2], scale, output_shape)
+    _as_float_image(array)  # the shape checks
+    scales, out_shape = _scales_and_shape(array.shape[:2], scale, output_shape)
+    result = array
     for axis in _dimension_order(scales):
-        resized = _resize_axis(result, axis, out_shape[axis], scales[axis], kernel, antialiasing)
-        result = quantize_8bit(resized).astype(np.float64)
-    return result.astype(np.uint8)
+        # each pass rounds to uint8, so the next pass (and its transposed copy) starts from uint8
+        result = quantize_8bit(
+            _resize_axis(result, axis, out_shape[axis], scales[axis], kernel, antialiasing, finite=True)
+        )
+    return result
 
 
 def _dimension_order(scales: tuple[float, float]) -> list[int]:
@@ -184,14 +187,47 @@ def _dimension_order(scales: tuple[float, float]) -> list[int]:
 
 
 def _resize_axis(
-    array: np.ndarray, axis: int, out_length: int, scale: float, kernel: str, antialiasing: bool
+    array: np.ndarray, axis: int, out_length: int, scale: float, kernel: str, antialiasing: bool,
+    *, finite: bool = False,
 ) -> np.ndarray:
-    moved = np.moveaxis(array, axis, 0)
-    in_length = moved.shape[0]
+    """``array`` (``(H, W)`` or ``(H, W, C)``, any real dtype) resized along ``axis``: float64.
+
+    One sparse product ``weight_matrix(...) @ signal`` per call, with ``signal`` the image as
+    ``(length along axis, everything else)``. For ``axis=1`` that is a transposed copy, made by moving
+    whole pixels (one C-channel item each) rather than single values, several times faster. ``finite``
+    (the caller knows every value is finite, e.g. from an integer image) lets the product drop the
+    matrix's stored zero weights (the cubic's zero taps, a fifth of the work at x2): scipy adds
+    ``weight * value`` for a row's entries in order onto +0, so adding ``0 * value`` (value finite)
+    changes no bit of the sum; with inf or NaN it gives NaN, so otherwise the zeros are kept (float
+    images are checked here).
+    """
+    signal = _axis_first_2d(array, axis)
+    in_length = signal.shape[0]
+    rest = array.shape[:axis] + array.shape[axis + 1:]
     matrix = weight_matrix(in_length, out_length, scale, kernel, antialiasing)
-    flat = np.ascontiguousarray(moved).reshape(in_length, -1)
-    resized = (matrix @ flat).reshape((out_length,) + moved.shape[1:])
+    signal = signal.astype(np.float64, copy=False)
+    if finite or np.isfinite(signal).all():
+        matrix.eliminate_zeros()
+    resized = (matrix @ signal).reshape((out_length,) + rest)
     return np.moveaxis(resized, 0, axis)
+
+
+def _axis_first_2d(array: np.ndarray, axis: int) -> np.ndarray:
+    """``array`` ``(H, W, ...)`` as a C-contiguous ``(shape[axis], everything else)`` (a view where it can).
+
+    ``axis=1`` transposes rows and columns of pixels: each pixel (its trailing values) moves as one
+    fixed-size item (a NumPy void view), instead of an element-wise transposed copy.
+    """
+    array = np.ascontiguousarray(array)
+    if axis == 0:
+        return array.reshape(array.shape[0], -1)
+    if axis != 1:
+        raise ValueError(f"_axis_first_2d: axis must be 0 or 1, got {axis}")
+    height, width = array.shape[:2]
+    per_pixel = array.reshape(height, width, -1)
+    pixel = np.dtype((np.void, per_pixel.shape[2] * array.itemsize))
+    as_pixels = per_pixel.view(pixel).reshape(height, width)
+    return np.ascontiguousarray(as_pixels.T).view(array.dtype).reshape(width, -1)
 
 
 def _scales_and_shape(

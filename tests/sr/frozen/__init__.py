@@ -1,0 +1,1 @@
+"""Frozen copies of earlier library code, kept as test references."""
