@@ -116,9 +116,15 @@ def best_jaccard_within_angle(
     predicted, truths, owner = _pair_up(predictions, ground_truths)
     if predicted.shape[0] == 0:
         return np.zeros(0)
-    close = angle_difference(opening_angle(predicted)[owner], opening_angle(truths)) < np.deg2rad(angle_threshold_deg)
-    scores = np.zeros(truths.shape[0])
-    scores[close] = jaccard(predicted[owner[close]], truths[close])
+    one_each = owner.shape[0] == predicted.shape[0]  # one ground truth per image: owner is 0, 1, 2, ...
+    predicted_angle = opening_angle(predicted)
+    close = angle_difference(predicted_angle if one_each else predicted_angle[owner],
+                             opening_angle(truths)) < np.deg2rad(angle_threshold_deg)
+    if close.all():  # no angle rejects: score every pair without gathering copies
+        scores = jaccard(predicted if one_each else predicted[owner], truths)
+    else:
+        scores = np.zeros(truths.shape[0])
+        scores[close] = jaccard(predicted[owner[close]], truths[close])
     first_of_image = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])  # every image has a ground truth
     return np.maximum.reduceat(scores, first_of_image)
 
