@@ -2,7 +2,10 @@
 
 Writes ``results/benchmarks/matlab_bicubic.json``: seconds per call (min and median of repeats) for
 down x2, down x4, up x2 in float and down x2 on the uint8 (per-pass rounding) path, with the image
-size, thread counts and platform. Run: ``.venv/bin/python benchmarks/bench_matlab_bicubic.py``.
+size, thread counts, platform, the CPU capabilities and this machine's fp32 GEMM limit (context:
+resampling has no network FLOPs). ``--before COMMIT`` adds interleaved before/after comparisons of the
+down x2 float and uint8 calls against that commit (``graspsr_lib.common.speed.compare_commits``).
+Run: ``.venv/bin/python benchmarks/bench_matlab_bicubic.py [--repeats R] [--before 2bcd763]``.
 """
 from __future__ import annotations
 
@@ -17,9 +20,19 @@ from threadpoolctl import threadpool_info
 
 from graspsr_lib.common.benchmarks import write_benchmark
 from graspsr_lib.common.provenance import machine, package_versions
+from graspsr_lib.common.roofline import limit_context
+from graspsr_lib.common.speed import compare_commits
 from graspsr_lib.sr.resize import imresize, imresize_uint8
 
 HEIGHT, WIDTH = 1356, 2040
+TARGETS_S = {"down_x2_float": 0.08, "down_x2_uint8_per_pass": 0.12}
+"""Issue 16 targets, median seconds per call (were 0.12 s and 0.21 s)."""
+COMPARE_SETUP = f"""
+import numpy as np
+from graspsr_lib.sr.resize import imresize, imresize_uint8
+image = np.random.default_rng(0).integers(0, 256, ({HEIGHT}, {WIDTH}, 3), dtype=np.uint8)
+"""
+COMPARE_STATEMENTS = {"down_x2_float": "imresize(image, 0.5)", "down_x2_uint8_per_pass": "imresize_uint8(image, 0.5)"}
 
 
 def _timed(call: Callable[[], np.ndarray], repeats: int) -> dict[str, float | list[int]]:
@@ -39,6 +52,8 @@ def _timed(call: Callable[[], np.ndarray], repeats: int) -> dict[str, float | li
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--before", default=None, help="also compare against this commit, interleaved")
+    parser.add_argument("--rounds", type=int, default=8, help="rounds of each before/after comparison")
     args = parser.parse_args()
     image = np.random.default_rng(0).integers(0, 256, (HEIGHT, WIDTH, 3), dtype=np.uint8)
     cases: dict[str, Callable[[], np.ndarray]] = {
@@ -48,6 +63,13 @@ def main() -> None:
         "down_x2_uint8_per_pass": lambda: imresize_uint8(image, 0.5),
     }
     timings = {name: _timed(call, args.repeats) for name, call in cases.items()}
+    comparisons = None
+    if args.before:
+        comparisons = {name: compare_commits(args.before, statement, setup=COMPARE_SETUP, rounds=args.rounds,
+                                             threads=1, repeats=5, warmup=1)
+                       for name, statement in COMPARE_STATEMENTS.items()}
+    targets = {name: {"target_median_s": target, "median_s": timings[name]["seconds_median"],
+                      "met": timings[name]["seconds_median"] <= target} for name, target in TARGETS_S.items()}
     record = {
         "what": "graspsr_lib.sr.resize MATLAB-compatible bicubic (antialiased), one call, input uint8",
         "input_shape": [HEIGHT, WIDTH, 3],
@@ -62,12 +84,23 @@ def main() -> None:
             ],
             "note": "the sparse weight-matrix products run on one thread",
         },
+        "targets": targets,
+        "before_after": comparisons,
+        "before_after_note": "each call before (the commit named) and in this tree, interleaved rounds of fresh "
+        "subprocesses on 1 thread, round time the fastest of 5; outputs are bit-identical "
+        "(tests/sr/test_resize_reference.py)",
+        "roofline": limit_context("fp32", threads=1),
         "machine": machine(),
         "packages": {k: v for k, v in package_versions().items() if k in ("numpy", "scipy")},
     }
     out = write_benchmark("matlab_bicubic", record)
     for name, timing in timings.items():
         print(f"{name:>24}: {timing['seconds_min']:.3f} s (median {timing['seconds_median']:.3f} s)")
+    for name, comparison in (comparisons or {}).items():
+        for label, key in (("wall", "summary"), ("CPU", "cpu_summary")):
+            summary = comparison[key]
+            print(f"{name} before/after ({label} time, {comparison['rounds']} rounds): speed-up of medians "
+                  f"{summary['speedup_of_medians']:.2f}x, {summary['verdict']}")
     print(f"wrote {out}")
 
 

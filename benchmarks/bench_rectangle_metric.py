@@ -3,8 +3,11 @@
 Every pair overlaps and passes the angle test, so no shortcut can skip the polygon geometry. Writes
 ``results/benchmarks/rectangle_metric.json``: pairs per second (from the fastest and the median of the
 repeats) for ``jaccard`` and for ``rectangle_metric`` with one and with five ground truths per image,
-with the mix, numpy version, CPU count, load average and platform.
-Run: ``.venv/bin/python benchmarks/bench_rectangle_metric.py [--pairs N] [--repeats R]``.
+with the mix, numpy version, CPU count, load average, platform, the CPU capabilities and this machine's
+fp32 GEMM limit (context: the metric has no network FLOPs). ``--before COMMIT`` adds an interleaved
+before/after comparison of ``rectangle_metric`` (one ground truth per image) against that commit
+(``graspsr_lib.common.speed.compare_commits``, fresh subprocesses, wall and CPU time).
+Run: ``.venv/bin/python benchmarks/bench_rectangle_metric.py [--pairs N] [--repeats R] [--before 2bcd763]``.
 """
 from __future__ import annotations
 
@@ -20,8 +23,32 @@ from graspsr_lib.grasp.metric import rectangle_metric
 from graspsr_lib.grasp.rectangles import angle_difference, corners_to_grasp, grasp_to_corners, jaccard
 from graspsr_lib.common.benchmarks import write_benchmark
 from graspsr_lib.common.provenance import machine
+from graspsr_lib.common.roofline import limit_context
+from graspsr_lib.common.speed import compare_commits
 
-TARGET_PAIRS_PER_S = 100_000
+TARGET_PAIRS_PER_S = 1_000_000
+"""Issue 16: at least 1 M pairs/s for rectangle_metric with one ground truth per image (was 100 k)."""
+
+# Setup and statement of the before/after comparison: the benchmark mix, built with either version.
+COMPARE_SETUP = """
+import numpy as np
+from graspsr_lib.grasp.metric import rectangle_metric
+from graspsr_lib.grasp.rectangles import corners_to_grasp, grasp_to_corners
+rng = np.random.default_rng(0)
+n = {pairs}
+truths = grasp_to_corners(np.stack([rng.uniform(100, 540, n), rng.uniform(100, 380, n), rng.uniform(0, np.pi, n),
+                                    rng.uniform(20, 100, n), rng.uniform(10, 50, n)], axis=-1))
+near = corners_to_grasp(truths)
+radius = 5.0 * np.sqrt(rng.uniform(0, 1, n))
+direction = rng.uniform(0, 2 * np.pi, n)
+near[:, 0] += radius * np.cos(direction)
+near[:, 1] += radius * np.sin(direction)
+near[:, 2] += np.deg2rad(rng.uniform(-29, 29, n))
+near[:, 3:] *= rng.uniform(0.8, 1.25, (n, 2))
+predictions = grasp_to_corners(near)
+one_each = [truth[None] for truth in truths]
+"""
+COMPARE_STATEMENT = "rectangle_metric(predictions, one_each)"
 MIX = {
     "ground_truth": "centre uniform in [100, 540] x [100, 380] px (a 640x480 image), theta uniform in [0, pi), "
     "opening w uniform in [20, 100] px, plate h uniform in [10, 50] px (Cornell openings are about 12-97 px, "
@@ -85,6 +112,8 @@ def main() -> None:
     parser.add_argument("--pairs", type=int, default=200_000, help="prediction/ground-truth pairs per call")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--before", default=None, help="also compare against this commit, interleaved")
+    parser.add_argument("--rounds", type=int, default=8, help="rounds of the before/after comparison")
     args = parser.parse_args()
     if args.pairs < 5 or args.repeats < 1:
         parser.error("--pairs must be at least 5 and --repeats at least 1")
@@ -117,6 +146,11 @@ def main() -> None:
     }
     load_after = os.getloadavg()
     headline = cases["rectangle_metric_one_ground_truth_per_image"]["pairs_per_s"]
+    comparison = None
+    if args.before:
+        comparison = compare_commits(args.before, COMPARE_STATEMENT, setup=COMPARE_SETUP.format(pairs=n),
+                                     rounds=args.rounds, threads=1, repeats=3, warmup=1)
+        comparison["pairs"] = n
     record = {
         "what": "graspsr_lib.grasp rectangle protocol: exact polygon Jaccard of (N, 4, 2) corner pairs and "
         "rectangle_metric (angle < 30 deg and Jaccard > 0.25), wall time per call, single process",
@@ -137,6 +171,11 @@ def main() -> None:
             "fraction_correct_at_25": float(np.mean(scores > 0.25)),
         },
         "cases": cases,
+        "before_after": comparison,
+        "before_after_note": "rectangle_metric on the mix above, one ground truth per image, before (the commit "
+        "named) against this tree, interleaved rounds of fresh subprocesses on 1 thread; summary of wall time, "
+        "cpu_summary of process CPU time (the one to read on a shared machine)",
+        "roofline": limit_context("fp32", threads=1),
         "numpy": np.__version__,
         "cpu_count": os.cpu_count(),
         "cpu_affinity": len(os.sched_getaffinity(0)),
@@ -152,6 +191,11 @@ def main() -> None:
         )
     print(f"target {TARGET_PAIRS_PER_S:,} pairs/s: {'met' if record['meets_target'] else 'NOT met'}; "
           f"load average {load_before[0]:.1f} -> {load_after[0]:.1f} on {os.cpu_count()} CPUs")
+    if comparison is not None:
+        for label, key in (("wall", "summary"), ("CPU", "cpu_summary")):
+            summary = comparison[key]
+            print(f"before/after ({label} time, {comparison['rounds']} rounds): speed-up of medians "
+                  f"{summary['speedup_of_medians']:.2f}x, {summary['verdict']}")
     print(f"wrote {out}")
 
 

@@ -199,3 +199,16 @@ def timing_record(flops: int | float, seconds: float, limit: dict[str, Any]) -> 
     """
     fraction = fraction_of_limit(flops, seconds, limit["limit_gflops"])
     return {"gflop": flops / 1e9, "achieved_gflops": flops / seconds / 1e9, "fraction_of_limit": fraction}
+
+
+def limit_context(precision: GemmPrecision = "fp32", threads: int | None = None, **gemm: Any) -> dict[str, Any]:
+    """The roofline fields every speed benchmark records: this CPU's capabilities and its GEMM limit.
+
+    ``{"cpu_capabilities": ..., "limit": gemm_limit_gflops(precision, threads, **gemm),
+    "flop_convention": FLOP_CONVENTION}``. For a benchmark without network FLOPs (geometry, resampling)
+    the limit is context: how fast this machine is, so figures from different machines can be read
+    side by side.
+    """
+    return {"cpu_capabilities": cpu_capabilities().as_record(),
+            "limit": gemm_limit_gflops(precision, threads, **gemm),
+            "flop_convention": FLOP_CONVENTION}

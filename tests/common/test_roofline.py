@@ -103,3 +103,12 @@ def test_fraction_of_limit_and_timing_record() -> None:
         with pytest.raises(ValueError):
             fraction_of_limit(*bad)
     assert "2 x multiply-adds" in FLOP_CONVENTION
+
+
+def test_limit_context_fields() -> None:
+    from graspsr_lib.common.roofline import limit_context
+
+    context = limit_context("fp32", threads=1, size=128, repeats=2)
+    assert set(context) == {"cpu_capabilities", "limit", "flop_convention"}
+    assert context["limit"]["threads"] == 1 and context["limit"]["shape"] == [128, 128, 128]
+    assert context["cpu_capabilities"] == context["limit"]["cpu_capabilities"]
