@@ -21,6 +21,7 @@ from pathlib import Path
 
 from graspsr_lib import paths
 from graspsr_lib.common.benchmarks import write_benchmark
+from graspsr_lib.common.roofline import limit_context
 
 #: Modules ``import graspsr_lib.runner.cli`` must not load (each costs seconds or hundreds of MB).
 HEAVY_MODULES: tuple[str, ...] = ("torch", "torchvision", "papermill", "scipy", "jupyter_client", "nbformat",
@@ -78,6 +79,9 @@ def main() -> None:
         "target_help_s": TARGET_HELP_S,
         "meets_target": help_timing["seconds_median"] < TARGET_HELP_S and not heavy,
         "load_average_1min": load,
+        "roofline": limit_context("fp32", threads=1),
+        "roofline_note": "context only (start-up has no FLOPs): this CPU's capabilities and fp32 GEMM limit, "
+                         "measured in this benchmark's process after the timed runs, never in the CLI's",
         "note": "the peak RSS is the largest of all child processes of this benchmark (the --help runs and "
                 "the import runs)",
     }

@@ -42,6 +42,7 @@ from graspsr_lib.grasp.metric import THESIS_JACCARD_THRESHOLDS, rectangle_metric
 from graspsr_lib.grasp.rectangles import angle_difference
 from graspsr_lib.grasp.training import LoadedImage, accuracy, evaluation_samples, load_images, predict_top1
 from graspsr_lib.common.benchmarks import write_benchmark
+from graspsr_lib.common.roofline import gemm_limit_gflops, limit_context
 from graspsr_lib.robot.rendered_dataset import RenderedDatasetParams, build_rendered_dataset, is_built
 
 NAME = "grasp_bf16_accuracy"
@@ -191,6 +192,8 @@ def main() -> None:
         "training_record": training_record,
         **result,
         "load_average_before_after": [load_before, load_after],
+        "roofline": {**limit_context("fp32", threads=args.threads),
+                     "limit_bf16": gemm_limit_gflops("bf16", args.threads)},
     }
     out = write_benchmark(NAME, record)
     counts = ", ".join(f"{name}: {entry['n_images']}" for name, entry in result["sets"].items())

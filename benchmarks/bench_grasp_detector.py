@@ -20,6 +20,11 @@ The accuracy change from bf16 needs a trained detector and at least 500 evaluati
 not run. The machine may be shared: the load average before and
 after is recorded, and process CPU time per frame (all threads) is reported beside wall time.
 
+Roofline (issue 16): the record holds this CPU's capabilities and its limit, the best of 5 2048^2 GEMMs
+in fp32 and in bf16 on ``--threads`` threads (:func:`graspsr_lib.common.roofline.gemm_limit_gflops`),
+and every timing also as ``fraction_of_limit``: the network's FLOPs per second at that time over the
+limit of the mode's precision (bf16 modes against the bf16 limit, the others against fp32), so
+figures from different machines compare.
 Writes ``results/benchmarks/grasp_detector.json``.
 Run: ``.venv/bin/python benchmarks/bench_grasp_detector.py [--threads 2] [--repeats 5] [--warmup 1]
 [--precision auto|bf16|fp32]``.
@@ -46,6 +51,7 @@ from graspsr_lib.grasp.inference import inference_copy, latency_ms
 from graspsr_lib.common.atomic import atomic_write_text
 from graspsr_lib.common.cpu import cpu_capabilities, default_precision
 from graspsr_lib.common.provenance import machine, package_versions
+from graspsr_lib.common.roofline import FLOP_CONVENTION, fraction_of_limit, gemm_limit_gflops
 
 OUTPUT = paths.RESULTS_DIR / "benchmarks" / "grasp_detector.json"
 INPUT_SIZE = (360, 360)
@@ -62,6 +68,16 @@ MODES: dict[str, dict[str, bool]] = {
     "folded_fp32_channels_last": {"channels_last": True, "bf16": False, "folded": True},
     "folded_bf16_weights_channels_last": {"channels_last": True, "bf16": True, "folded": True},
 }
+
+
+def _with_roofline(timing: dict[str, Any], flops: int, limits: dict[str, dict[str, Any]], bf16: bool) -> None:
+    """Add the mode's precision, its limit and ``fraction_of_limit`` (median and fastest repeat) to ``timing``."""
+    precision = "bf16" if bf16 else "fp32"
+    limit = limits[precision]["limit_gflops"]
+    timing["roofline_precision"] = precision
+    timing["limit_gflops"] = limit
+    timing["fraction_of_limit"] = fraction_of_limit(flops, timing["median_ms"] / 1000.0, limit)
+    timing["fraction_of_limit_best"] = fraction_of_limit(flops, timing["min_ms"] / 1000.0, limit)
 
 
 def count_flops(model: GraspDetector) -> dict[str, Any]:
@@ -162,6 +178,10 @@ def main() -> None:
     torch.manual_seed(0)
     precision = default_precision() if args.precision == "auto" else args.precision
     narrower_mode = NARROWER_MODES[precision]
+    limits = {precision_name: gemm_limit_gflops(precision_name, args.threads) for precision_name in ("fp32", "bf16")}
+    for precision_name, limit in limits.items():
+        print(f"limit {precision_name} on {args.threads} threads: {limit['limit_gflops']:.0f} GFLOP/s "
+              f"(best of 5 2048^2 GEMMs)", flush=True)
     load_before = os.getloadavg()
     started = time.perf_counter()
     backbones: dict[str, Any] = {}
@@ -173,6 +193,7 @@ def main() -> None:
             timing = latency_ms(model, INPUT_SIZE, repeats=args.repeats, warmup=args.warmup, **mode)
             timing["gflop_per_s"] = flops["total"] / (timing["median_ms"] * 1e6)
             timing["gflop_per_cpu_s"] = flops["total"] / (timing["cpu_ms_median"] * 1e6)
+            _with_roofline(timing, flops["total"], limits, mode["bf16"])
             modes[mode_name] = timing
             print(f"{name:>10} {mode_name:>34}: {timing['median_ms']:8.1f} ms (min {timing['min_ms']:.1f}, CPU "
                   f"{timing['cpu_ms_median']:.1f}), {timing['gflop_per_s']:.0f} GFLOP/s", flush=True)
@@ -205,6 +226,7 @@ def main() -> None:
             **timing,
             "gflop_per_s": flops / (timing["median_ms"] * 1e6),
         }
+        _with_roofline(narrower[str(width)], flops, limits, MODES[narrower_mode]["bf16"])
         print(f"{TARGET_BACKBONE} width {width} {narrower_mode}: {timing['median_ms']:.1f} ms "
               f"(CPU {timing['cpu_ms_median']:.1f})", flush=True)
     load_after = os.getloadavg()
@@ -222,6 +244,10 @@ def main() -> None:
         "warmup": args.warmup,
         "flops_note": "torch.utils.flop_counter.FlopCounterMode on the fp32 forward pass: 2 FLOPs per multiply-add of "
         "convolutions; decoding (sigmoid/exp/softmax) and pooling are not counted",
+        "roofline": {"limits": limits, "flop_convention": FLOP_CONVENTION,
+                     "note": "fraction_of_limit = network FLOPs / time / limit of the mode's precision on the same "
+                     "threads; the FLOPs here are FlopCounterMode's (2 per multiply-add of convolutions), the same "
+                     "convention as graspsr_lib.common.roofline.count_flops"},
         "backbones": backbones,
         "darknet19_narrower_widths": {"mode": narrower_mode, "precision": precision,
                                       "precision_chosen_by": "--precision" if args.precision != "auto"

@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 from graspsr_lib import paths
+from graspsr_lib.common.roofline import limit_context
 from graspsr_lib.grasp.cornell import load_cornell
 from graspsr_lib.common.atomic import atomic_write_text
 from graspsr_lib.common.provenance import machine
@@ -69,6 +70,8 @@ def main() -> None:
         "notes": "build_seconds_wall is the build's own wall time (in the manifest); seconds_per_image_one_core "
         "is the mean wall time of one view inside one worker (scene, drop, render, labelling, writing); on a "
         "shared machine both include waiting for the CPU, see the load averages",
+        "roofline": limit_context("fp32", threads=1),
+        "roofline_note": "context only (rendering has no network FLOPs): this CPU's capabilities and fp32 GEMM limit",
         "machine": machine(),
     }
     out = paths.RESULTS_DIR / "benchmarks" / "rendered_dataset.json"

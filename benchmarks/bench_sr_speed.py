@@ -11,7 +11,11 @@ Cases (random weights: speed does not depend on them; whole-image forward passes
 * each in float32, bfloat16 autocast, channels-last float32 and channels-last with bfloat16;
 * plus the cost of the 8-variant geometric self-ensemble (float32) for every network and width.
 
-Each timing is the median of ``--repeats`` runs after one warm-up. Writes ``results/benchmarks/sr_speed.json``.
+Each timing is the median of ``--repeats`` runs after one warm-up. Roofline (issue 16): the record holds
+the CPU capabilities and this CPU's limit (best of 5 2048^2 GEMMs in fp32 and bf16 on ``--threads``
+threads), and each row its network FLOPs (:func:`graspsr_lib.common.roofline.count_flops`, x8 with
+self-ensemble) and ``fraction_of_limit`` at the measured time (bf16 variants against the bf16 limit).
+Writes ``results/benchmarks/sr_speed.json``.
 Usage: ``python benchmarks/bench_sr_speed.py [--threads 2] [--repeats 3]`` (a few minutes on 2 cores).
 """
 from __future__ import annotations
@@ -31,6 +35,8 @@ from torch import Tensor, nn
 from graspsr_lib import paths
 from graspsr_lib.common import provenance
 from graspsr_lib.common.atomic import atomic_write_text
+from graspsr_lib.common.cpu import cpu_capabilities
+from graspsr_lib.common.roofline import FLOP_CONVENTION, count_flops, fraction_of_limit, gemm_limit_gflops
 from graspsr_lib.sr.ensemble import self_ensemble
 from graspsr_lib.sr.networks import count_parameters, edsr, edsr_pp
 
@@ -80,12 +86,22 @@ def timed(fn: Callable[[], Tensor], repeats: int) -> float:
     return statistics.median(times)
 
 
-def measure(kind: str, width: str, repeats: int) -> list[dict[str, Any]]:
+def chain_flops(modules: list[nn.Module], side: int) -> int:
+    """FLOPs of one pass of ``modules`` (each x2) from a ``side`` x ``side`` RGB input, 8-bit rounding not counted."""
+    total = 0
+    for module in modules:
+        total += count_flops(module, torch.rand(1, 3, side, side))
+        side *= 2
+    return total
+
+
+def measure(kind: str, width: str, repeats: int, limits: dict[str, dict[str, Any]]) -> list[dict[str, Any]]:
     modules = build(kind, width)
     side = LR_SIDE[(width, "chain" if kind == "embsr_x8_chain" else "module")]
     scale = 8 if kind == "embsr_x8_chain" else 2
     x = torch.rand(1, 3, side, side, generator=torch.Generator().manual_seed(0))
     output_mpx = (scale * side) ** 2 / 1e6
+    flops = chain_flops(modules, side)
     rows = []
     variants = [(name, flags, False) for name, flags in VARIANTS.items()] + [("fp32_self_ensemble", (False, False), True)]
     for name, (bf16, channels_last), ensemble in variants:
@@ -97,6 +113,10 @@ def measure(kind: str, width: str, repeats: int) -> list[dict[str, Any]]:
         rows.append({"case": kind, "width": width, "variant": name, "lr_input_px": [side, side],
                      "output_px": [scale * side, scale * side], "parameters": sum(count_parameters(m) for m in modules),
                      "seconds": round(seconds, 4), "ms_per_output_megapixel": round(1000 * seconds / output_mpx, 1)})
+        row_flops = flops * (8 if ensemble else 1)
+        precision = "bf16" if bf16 else "fp32"
+        rows[-1].update({"gflop": row_flops / 1e9, "roofline_precision": precision,
+                         "fraction_of_limit": fraction_of_limit(row_flops, seconds, limits[precision]["limit_gflops"])})
         print(json.dumps(rows[-1]), flush=True)
     fp32 = rows[0]["seconds"]
     for row in rows[1:]:
@@ -110,10 +130,12 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
+    limits = {precision: gemm_limit_gflops(precision, args.threads) for precision in ("fp32", "bf16")}
     load_before = os.getloadavg()[0]
     started = time.perf_counter()
     cases = [row for width in WIDTHS for kind in ("edsr_x2", "edsr_pp_x2", "embsr_x8_chain")
-             for row in measure(kind, width, args.repeats if width == "default" else max(1, args.repeats - 1))]
+             for row in measure(kind, width, args.repeats if width == "default" else max(1, args.repeats - 1),
+                                limits)]
     report = {
         "benchmark": "sr_speed",
         "description": "whole-image inference of random-weight SR modules on this CPU: ms per output megapixel",
@@ -122,6 +144,9 @@ def main() -> None:
         "threads": torch.get_num_threads(),
         "repeats": {"default": args.repeats, "full": max(1, args.repeats - 1)},
         "cases": cases,
+        "roofline": {"limits": limits, "flop_convention": FLOP_CONVENTION,
+                     "note": "fraction_of_limit = row FLOPs / median seconds / limit of the row's precision"},
+        "cpu_capabilities": cpu_capabilities().as_record(),
         "wall_s": round(time.perf_counter() - started, 1),
         "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "load_average_1min": {"before": load_before, "after": os.getloadavg()[0]},

@@ -9,7 +9,10 @@ defaults (tile 128, overlap 16 LR px) on synthetic uint8 images:
 
 Each case runs in a fresh subprocess with ``--threads`` torch threads (default 2), so its peak resident
 set size (``ru_maxrss``, which counts torch's native allocations unlike ``tracemalloc``) belongs to that
-case alone. Writes ``results/benchmarks/sr_tiling.json``; the target is a peak below 4 GB on 2 cores.
+case alone. Roofline (issue 16): after the peak is read, each case also counts the network FLOPs of its
+tiles (:func:`graspsr_lib.common.roofline.count_flops` per tile shape) and times this CPU's fp32 limit
+(best of 5 2048^2 GEMMs on the same threads), and reports ``fraction_of_limit``; the record holds the
+CPU capabilities. Writes ``results/benchmarks/sr_tiling.json``; the target is a peak below 4 GB on 2 cores.
 
 Usage: ``python benchmarks/bench_sr_tiling.py [--threads 2] [--sizes 2040x1356 1020x678]``.
 """
@@ -28,6 +31,7 @@ from typing import Any
 from graspsr_lib import paths
 from graspsr_lib.common import provenance
 from graspsr_lib.common.benchmarks import write_benchmark
+from graspsr_lib.common.cpu import cpu_capabilities
 
 SCRIPT = paths.REPO_ROOT / "benchmarks" / "bench_sr_tiling.py"
 OUTPUT = paths.RESULTS_DIR / "benchmarks" / "sr_tiling.json"
@@ -60,6 +64,16 @@ def measure(width: int, height: int, threads: int) -> dict[str, Any]:
         tile_spans(width, tile=TILE, overlap=OVERLAP)
     )
     output_mp = output.shape[0] * output.shape[1] / 1e6
+    peak_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # before the FLOP count and limit
+    from collections import Counter
+
+    from graspsr_lib.common.roofline import fraction_of_limit, gemm_limit_gflops
+    from graspsr_lib.common.roofline import count_flops as network_flops
+
+    shapes = Counter((hs[1] - hs[0], ws[1] - ws[0]) for hs in tile_spans(height, tile=TILE, overlap=OVERLAP)
+                     for ws in tile_spans(width, tile=TILE, overlap=OVERLAP))
+    flops = sum(n * network_flops(model, torch.rand(1, 3, h, w)) for (h, w), n in shapes.items())
+    limit = gemm_limit_gflops("fp32", threads)
     return {
         "input_wxh": [width, height],
         "output_wxh": [output.shape[1], output.shape[0]],
@@ -72,7 +86,10 @@ def measure(width: int, height: int, threads: int) -> dict[str, Any]:
         "ms_per_output_megapixel": round(1000 * seconds / output_mp, 1),
         "rss_before_inference_mb": round(rss_before_mb, 1),
         "rss_after_inference_mb": round(process.memory_info().rss / 2**20, 1),
-        "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        "peak_rss_mb": round(peak_rss_mb, 1),
+        "gflop": flops / 1e9,
+        "limit_fp32": limit,
+        "fraction_of_limit": fraction_of_limit(flops, seconds, limit["limit_gflops"]),
     }
 
 
@@ -118,6 +135,9 @@ def main() -> None:
         "network": NETWORK,
         "target_peak_rss_mb": TARGET_PEAK_RSS_MB,
         "cases": cases,
+        "roofline_note": "fraction_of_limit = the tiles' network FLOPs (2 x multiply-adds of the convolutions, "
+        "graspsr_lib.common.roofline.FLOP_CONVENTION) / seconds / the fp32 GEMM limit on the same threads",
+        "cpu_capabilities": cpu_capabilities().as_record(),
         "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "load_average_1min": {"before": load_before, "after": os.getloadavg()[0]},
         "machine": provenance.machine(),
