@@ -259,6 +259,7 @@ def upscale_file(
     overlap: int | None = None,
     profile: str = "default",
     progress: bool = False,
+    backend: str = "torch",
 ) -> Path:
     """Upscale the image file ``input_path`` by ``scale`` (2, 4 or 8) with the trained EMBSR chain.
 
@@ -287,13 +288,24 @@ def upscale_file(
     tile = tile if tile is not None else int(record.get("tile", DEFAULT_TILE))
     overlap = overlap if overlap is not None else int(record.get("overlap", DEFAULT_OVERLAP))
     check_tile_options(tile, overlap)
+    if backend != "torch":
+        from graspsr_lib.sr.export import upscale_chain
+
+        chain, choice = upscale_chain(chain, backend, tile=tile)
+        if choice.backend != "torch":
+            device = "cpu"
+    else:
+        from graspsr_lib.common.onnx_runtime import BackendChoice
+
+        choice = BackendChoice("torch", "torch", "torch as requested")
     with chain_progress(chain, chain_passes(chain, image.shape[:2], tile=tile, overlap=overlap), enabled=progress):
         out = run_chain(chain, image, tile=tile, overlap=overlap, device=device)
     png = Image.fromarray(np.ascontiguousarray(out), mode="RGB")
     metadata = PngInfo()
     metadata.add_text(PROVENANCE_PNG_KEY, json.dumps({
         "scale": scale, "self_ensemble": self_ensemble, "tile": tile, "overlap": overlap,
-        "chain": record.get("source"), "warnings": record.get("warnings", [])}, sort_keys=True))
+        "chain": record.get("source"), "warnings": record.get("warnings", []),
+        "backend": choice.as_record()}, sort_keys=True))
     atomic_write_with(target, lambda handle: png.save(handle, format="PNG", pnginfo=metadata))
     return target
 
@@ -306,7 +318,8 @@ def run_upscale(args: argparse.Namespace) -> int:
     try:
         check_tile_options(args.tile, args.overlap)
         written = upscale_file(args.image, args.out, scale=args.scale, self_ensemble=not args.no_self_ensemble,
-                               tile=args.tile, overlap=args.overlap, profile=args.profile, progress=True)
+                               tile=args.tile, overlap=args.overlap, profile=args.profile, progress=True,
+                               backend=getattr(args, "backend", "torch"))
     except (OSError, ValueError, TypeError) as error:
         print(f"graspsr upscale: error: {error}", file=sys.stderr)
         return 2
