@@ -141,8 +141,11 @@ validation_table
 # ## The trials (Table 2.2)
 
 # %%
-methods = [lenz, multigrasp_model, CropDetector(ours[ex.OURS_224].model, "Ours(224)"),
-           CropDetector(ours[ex.OURS_360].model, "Ours(360)")]
+# The trials run the detectors on torch, pinned (graspsr_lib.grasp.export.trial_backend would allow another
+# runtime only with the identical top-k on every trial image); the backend is recorded in the protocol.
+TRIAL_BACKEND = "torch"
+methods = [lenz, multigrasp_model, CropDetector(ours[ex.OURS_224].model, "Ours(224)", backend=TRIAL_BACKEND),
+           CropDetector(ours[ex.OURS_360].model, "Ours(360)", backend=TRIAL_BACKEND)]
 thesis_names = {"Lenz (ours)": "Lenz*", "MultiGrasp (ours)": "Redmon*", "Ours(224)": "Ours(224)",
                 "Ours(360)": "Ours(360)"}
 references = tr.reference_methods(seed)
@@ -160,7 +163,8 @@ table_22 = named.merge(thesis_22.rename(columns={"method": "thesis_method", "suc
 run.write_table(table_22, "table_2_2", caption=(
     f"Table 2.2: grasp success per object ({repetitions} trials each) and method, % with 95% Wilson interval, beside "
     "the thesis's values (random-on-mask floor and physics-verified oracle have no thesis value)"),
-    thesis_ref="Table 2.2", protocol={**protocol, "seconds_all_trials": trial_seconds})
+    thesis_ref="Table 2.2", protocol={**protocol, "seconds_all_trials": trial_seconds,
+                                      "detector_backend": TRIAL_BACKEND})
 tr.success_matrix(table)
 
 # %%
