@@ -37,7 +37,6 @@ from typing import Callable
 import numpy as np
 from scipy import sparse
 
-from graspsr_lib.sr.metrics import quantize_8bit
 
 Kernel = Callable[[np.ndarray], np.ndarray]
 
@@ -175,10 +174,21 @@ def imresize_uint8(
     result = array
     for axis in _dimension_order(scales):
         # each pass rounds to uint8, so the next pass (and its transposed copy) starts from uint8
-        result = quantize_8bit(
-            _resize_axis(result, axis, out_shape[axis], scales[axis], kernel, antialiasing, finite=True)
-        )
+        resized = _resize_axis(result, axis, out_shape[axis], scales[axis], kernel, antialiasing, finite=True)
+        result = _round_to_uint8_inplace(resized)
     return result
+
+
+def _round_to_uint8_inplace(values: np.ndarray) -> np.ndarray:
+    """:func:`graspsr_lib.sr.metrics.quantize_8bit` of finite float64 ``values``, rounding in place.
+
+    The same operations (clip to [0, 255], add 0.5, floor, cast), without new float arrays and
+    without the NaN check: the values come from uint8 pixels and finite weights.
+    """
+    np.clip(values, 0.0, 255.0, out=values)
+    values += 0.5
+    np.floor(values, out=values)
+    return values.astype(np.uint8)
 
 
 def _dimension_order(scales: tuple[float, float]) -> list[int]:
