@@ -59,7 +59,7 @@ def _pair_up(
         raise ValueError(
             f"ground_truths: expected one array of positive rectangles per prediction ({n}), got {len(ground_truths)}"
         )
-    counts = np.fromiter(map(len, ground_truths), dtype=np.int64, count=n)
+    counts = np.array(list(map(len, ground_truths)), dtype=np.int64).reshape(n)
     empty = np.flatnonzero(counts == 0)
     if empty.size:
         raise ValueError(
@@ -79,7 +79,9 @@ def _stack_uniform(ground_truths: Sequence[np.ndarray]) -> np.ndarray | None:
     if len(ground_truths) == 0:
         return np.zeros((0, 4, 2))
     try:
-        stacked = np.concatenate(ground_truths).astype(np.float64, copy=False)
+        # dtype given: numpy skips resolving a common type over every array (about half the time for
+        # 200 k single-rectangle arrays); integers and other floats are cast as astype would
+        stacked = np.concatenate(ground_truths, dtype=np.float64, casting="same_kind")
     except (ValueError, TypeError):
         return None
     if not np.isfinite(stacked).all():
@@ -114,9 +116,15 @@ def best_jaccard_within_angle(
     predicted, truths, owner = _pair_up(predictions, ground_truths)
     if predicted.shape[0] == 0:
         return np.zeros(0)
-    close = angle_difference(opening_angle(predicted)[owner], opening_angle(truths)) < np.deg2rad(angle_threshold_deg)
-    scores = np.zeros(truths.shape[0])
-    scores[close] = jaccard(predicted[owner[close]], truths[close])
+    one_each = owner.shape[0] == predicted.shape[0]  # one ground truth per image: owner is 0, 1, 2, ...
+    predicted_angle = opening_angle(predicted)
+    close = angle_difference(predicted_angle if one_each else predicted_angle[owner],
+                             opening_angle(truths)) < np.deg2rad(angle_threshold_deg)
+    if close.all():  # no angle rejects: score every pair without gathering copies
+        scores = jaccard(predicted if one_each else predicted[owner], truths)
+    else:
+        scores = np.zeros(truths.shape[0])
+        scores[close] = jaccard(predicted[owner[close]], truths[close])
     first_of_image = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])  # every image has a ground truth
     return np.maximum.reduceat(scores, first_of_image)
 
