@@ -3,7 +3,8 @@
 One training run (:func:`train_detector`):
 
 * each epoch draws a fresh augmentation of every training image (:mod:`graspsr_lib.grasp.augment`) from a
-  generator seeded by ``(seed, epoch)``, visits the images in an order drawn from the same generator, and
+  generator seeded by ``(seed, epoch, image index)``, visits the images in an order drawn from a generator
+  seeded by ``(seed, epoch)`` (so neither depends on how the batches are split over processes), and
   takes Adam steps on :func:`~graspsr_lib.grasp.loss.grasp_loss`; the learning rate follows a cosine
   schedule computed from the epoch number;
 * after each epoch the model is scored on the validation images (the label-free evaluation crop, no
@@ -11,7 +12,7 @@ One training run (:func:`train_detector`):
   (model selection on a validation part of the training folds only, never on the test fold);
 * after each epoch a checkpoint (weights, optimizer state, history, best weights) is written atomically, so
   a killed run resumes where it stopped. Nothing else carries state between epochs (the per-epoch generator
-  is a function of the seed and the epoch, no dropout is used, batch norm is deterministic), so on the same
+  are functions of the seed, the epoch and the image index, no dropout is used, batch norm is deterministic), so on the same
   machine and thread count a resumed run ends with the same weights as an uninterrupted one.
 
 :func:`cached_detector` keeps a finished run in the model cache (:mod:`graspsr_lib.common.cache`) under the key
@@ -20,6 +21,12 @@ image ids, the sha256 of every file read (and of the ImageNet weights), the seed
 versions and the code fingerprint of this module's import closure (loss, encoding, augmentation, detector,
 backbones, crops, metric...), so later notebooks (the robot trials) reuse it and a change of that code
 trains again instead of serving a model of the old code.
+
+Under ``torchrun`` (:mod:`graspsr_lib.common.distributed`) a run is data parallel over the ranks with the
+global batch ``batch_size`` (see :func:`train_detector`); the world size and backend are recorded but are not
+part of the cache key: a 2-process run gives the 1-process losses and weights to float rounding (the
+gradient all-reduce sums in another order; ``tests/common/test_distributed.py`` checks 1e-4 relative), the
+same kind of difference as another thread count, which the key also leaves out.
 
 Every checkpoint is read with ``weights_only=True``: the resume file :data:`CHECKPOINT_NAME` is a
 :data:`RESUME_KIND` checkpoint, the cached model a detector checkpoint
@@ -53,6 +60,16 @@ from graspsr_lib.grasp.loss import LossConfig, grasp_loss
 from graspsr_lib.grasp.metric import THESIS_JACCARD_THRESHOLDS, rectangle_metric_at_thresholds
 from graspsr_lib.common.atomic import atomic_write_text
 from graspsr_lib.common.cache import Cache, CacheKey, make_key
+from graspsr_lib.common.distributed import (
+    DistContext,
+    all_reduce_sum,
+    barrier,
+    broadcast_object,
+    context,
+    shard,
+    unwrap,
+    wrap_model,
+)
 from graspsr_lib.common.checkpoints import load_checkpoint as load_plain_checkpoint
 from graspsr_lib.common.checkpoints import save_checkpoint as save_plain_checkpoint
 from graspsr_lib.common.provenance import sha256_file
@@ -238,61 +255,118 @@ class TrainedDetector(NamedTuple):
     key: CacheKey | None = None
 
 
-def _epoch(model: GraspDetector, optimizer: torch.optim.Optimizer, images: Sequence[LoadedImage],
-           spec: DetectorSpec, config: TrainConfig, epoch: int, progress: bool) -> dict[str, float]:
-    rng = np.random.default_rng([config.seed, epoch])
-    for group in optimizer.param_groups:
-        group["lr"] = config.learning_rate_at(epoch)
-    order = rng.permutation(len(images))
+def epoch_order(config: TrainConfig, epoch: int, n_images: int) -> np.ndarray:
+    """The order ``(n_images,)`` in which ``epoch`` (0-based) visits the training images: a permutation
+    drawn from ``default_rng([seed, epoch])``, the same on every rank."""
+    return np.random.default_rng([config.seed, epoch]).permutation(n_images)
+
+
+def augmented_training_sample(image: LoadedImage, spec: DetectorSpec, config: TrainConfig, epoch: int,
+                              index: int) -> CroppedSample:
+    """The augmentation of training image ``index`` (its position in the training list) in ``epoch``: drawn
+    from ``default_rng([seed, epoch, index])``, so it depends on neither the visiting order nor the rank."""
+    rng = np.random.default_rng([config.seed, epoch, int(index)])
+    transform = random_transform(rng, image.rgb.shape[:2], size=CROP_SIZE_PX, output_size=spec.input_size,
+                                 config=config.augment)
+    return augmented_sample(image.rgb, image.depth, image.positives, image.negatives, transform)
+
+
+def epoch_batches(images: Sequence[LoadedImage], spec: DetectorSpec, config: TrainConfig,
+                  epoch: int) -> tuple[list[list[CroppedSample]], int]:
+    """The global batches of ``epoch``: the scorable augmented samples in :func:`epoch_order`, cut into
+    batches of ``config.batch_size`` (the last one may be shorter), and the number of samples skipped
+    (no positive rectangle left inside the augmented crop). Identical on every rank."""
     samples = []
+    order = epoch_order(config, epoch, len(images))
     for i in order:
-        image = images[i]
-        transform = random_transform(rng, image.rgb.shape[:2], size=CROP_SIZE_PX, output_size=spec.input_size,
-                                     config=config.augment)
-        sample = augmented_sample(image.rgb, image.depth, image.positives, image.negatives, transform)
+        sample = augmented_training_sample(images[int(i)], spec, config, epoch, int(i))
         if sample.scorable:
             samples.append(sample)
+    batches = [samples[k : k + config.batch_size] for k in range(0, len(samples), config.batch_size)]
+    return batches, len(order) - len(samples)
+
+
+def _epoch(model: torch.nn.Module, optimizer: torch.optim.Optimizer, images: Sequence[LoadedImage],
+           spec: DetectorSpec, config: TrainConfig, epoch: int, progress: bool,
+           ctx: DistContext) -> tuple[dict[str, float], list[float]]:
+    """One epoch of Adam steps; returns the history row's training columns and the loss of every step
+    (the loss of the whole global batch, also under DDP).
+
+    ``config.batch_size`` is the global batch: under DDP (``ctx.active``) rank r takes its
+    :func:`~graspsr_lib.common.distributed.shard` of each batch and its loss is scaled by
+    ``n_local * world_size / n_global``, so the averaged gradient is that of the one-process batch mean.
+    """
+    for group in optimizer.param_groups:
+        group["lr"] = config.learning_rate_at(epoch)
+    batches, skipped = epoch_batches(images, spec, config, epoch)
     model.train()
+    core = unwrap_for_calls(model)
     device = next(model.parameters()).device
-    totals = {"loss": 0.0, "steps": 0, "images": len(samples), "skipped": len(order) - len(samples)}
-    bar = tqdm(range(0, len(samples), config.batch_size), desc=f"epoch {epoch + 1}/{config.epochs}",
-               disable=not progress, leave=False, mininterval=2.0)
-    for start in bar:
-        chunk = samples[start : start + config.batch_size]
-        x = _as_batch(np.stack([network_input(s, spec.channels) for s in chunk]), config.channels_last).to(device)
+    losses: list[float] = []
+    bar = tqdm(batches, desc=f"epoch {epoch + 1}/{config.epochs}", disable=not progress or not ctx.is_main,
+               leave=False, mininterval=2.0)
+    for batch in bar:
+        chunk = batch[shard(len(batch), ctx.rank, ctx.world_size)]
+        if chunk:
+            x = _as_batch(np.stack([network_input(s, spec.channels) for s in chunk]), config.channels_last)
+        else:  # a rank with an empty slice still takes part in the collectives
+            x = torch.zeros((0, 3, spec.input_size, spec.input_size))
+        x = x.to(device)
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):
             raw = model(x)
-        targets = model.encode_targets([s.positives for s in chunk], raw.shape[-2:],
-                                       assignment=config.loss.assignment).to(device)
-        terms = grasp_loss(raw.float(), targets, config.loss)
+        if chunk:
+            targets = core.encode_targets([s.positives for s in chunk], raw.shape[-2:],
+                                          assignment=config.loss.assignment).to(device)
+            local = grasp_loss(raw.float(), targets, config.loss).total * (len(chunk) / len(batch))
+        else:
+            local = raw.float().sum() * 0.0
         optimizer.zero_grad(set_to_none=True)
-        terms.total.backward()
+        (local * ctx.world_size).backward()
         optimizer.step()
-        totals["loss"] += float(terms.total.detach())
-        totals["steps"] += 1
-    return {"train_loss": totals["loss"] / max(1, totals["steps"]), "train_images": totals["images"],
-            "train_skipped": totals["skipped"]}
+        losses.append(all_reduce_sum(float(local.detach()), ctx, device))
+    row = {"train_loss": float(np.mean(losses)) if losses else 0.0, "train_images": sum(len(b) for b in batches),
+           "train_skipped": skipped}
+    return row, losses
+
+
+def unwrap_for_calls(model: torch.nn.Module) -> GraspDetector:
+    """The detector whose methods (``encode_targets``, ``decode``) to call: the module inside DDP."""
+    return model.module if hasattr(model, "module") and isinstance(model.module, GraspDetector) else model
 
 
 def train_detector(spec: DetectorSpec, train: Sequence[LoadedImage], val: Sequence[LoadedImage],
-                   config: TrainConfig, run_dir: Path, *, device: str = "cpu", progress: bool = True) -> TrainedDetector:
+                   config: TrainConfig, run_dir: Path, *, device: str = "cpu", progress: bool = True,
+                   stop_after: int | None = None) -> TrainedDetector:
     """Train (or resume) a detector in ``run_dir``; returns the model at the best validation epoch.
 
     ``run_dir`` holds :data:`CHECKPOINT_NAME` after every epoch; when present at the start, training
     resumes from it (its spec and config must match). With no validation images the last epoch is kept.
     The model is trained, and returned, on ``device`` (``"cpu"``, ``"cuda"``); bit-exact resumption is
-    promised on CPU only.
+    promised on CPU only. ``stop_after``: stop once that many epochs are done (checkpoint written);
+    the model returned is then the best so far.
+
+    Under ``torchrun`` (:func:`graspsr_lib.common.distributed.context` active) the run is data parallel:
+    ``config.batch_size`` is the global batch, every rank trains its slice under DDP with global batch
+    norm statistics, rank 0 alone writes the checkpoint (the others wait for it), every rank resumes from
+    the same file (``run_dir`` must be on a file system all ranks see) and the record holds the world size
+    and backend. Every rank returns the same model (plain BatchNorm again).
     """
     if not train:
         raise ValueError("train: expected at least one training image")
+    if stop_after is not None and (not isinstance(stop_after, int) or stop_after < 1):
+        raise ValueError(f"stop_after: expected a positive number of epochs or None, got {stop_after!r}")
+    ctx = context()
     run_dir = Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
+    if ctx.is_main:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    barrier(ctx)
     model = spec.build(config.seed).to(device)
     if config.channels_last:
         model = model.to(memory_format=torch.channels_last)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
     val_samples = evaluation_samples(val, spec.input_size)
     history: list[dict[str, Any]] = []
+    step_losses: list[float] = []
     best: dict[str, Any] = {"epoch": -1, "score": -math.inf, "state": None}
     start_epoch, elapsed = 0, 0.0
     checkpoint = run_dir / CHECKPOINT_NAME
@@ -305,10 +379,15 @@ def train_detector(spec: DetectorSpec, train: Sequence[LoadedImage], val: Sequen
         model.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
         history, best, start_epoch, elapsed = state["history"], state["best"], state["epoch"] + 1, state["elapsed_s"]
-    for epoch in range(start_epoch, config.epochs):
+        step_losses = list(state.get("step_losses", []))
+    end_epoch = config.epochs if stop_after is None else min(config.epochs, stop_after)
+    trained = wrap_model(model, ctx)
+    for epoch in range(start_epoch, end_epoch):
         tic = time.perf_counter()
         row: dict[str, Any] = {"epoch": epoch + 1, "learning_rate": config.learning_rate_at(epoch)}
-        row.update(_epoch(model, optimizer, train, spec, config, epoch, progress))
+        columns, losses = _epoch(trained, optimizer, train, spec, config, epoch, progress, ctx)
+        row.update(columns)
+        step_losses += losses
         if val_samples:
             grasps = predict_top1(model, val_samples, spec.channels, bf16=config.bf16,
                                   channels_last=config.channels_last)
@@ -323,21 +402,28 @@ def train_detector(spec: DetectorSpec, train: Sequence[LoadedImage], val: Sequen
         if score > best["score"]:
             best = {"epoch": epoch + 1, "score": score,
                     "state": {k: v.detach().clone() for k, v in model.state_dict().items()}}
-        _save_state(checkpoint, identity, model, optimizer, history, best, epoch, elapsed)
-    model.load_state_dict(best["state"])
+        if ctx.is_main:
+            _save_state(checkpoint, identity, model, optimizer, history, best, epoch, elapsed, step_losses)
+        barrier(ctx)
+    model = unwrap(trained)
+    if best["state"] is not None:
+        model.load_state_dict(best["state"])
     model.eval()
     record = {**identity, "best_epoch": best["epoch"], "best_val_score": best["score"],
               "n_train": len(train), "n_val": len(val), "train_seconds": elapsed,
-              "pretrained": model.pretrained is not None or spec.pretrained is not None, "device": device}
+              "pretrained": model.pretrained is not None or spec.pretrained is not None, "device": device,
+              "seed": int(config.seed), "distributed": ctx.record(), "epochs_done": len(history),
+              "step_losses": step_losses}
     return TrainedDetector(model=model, history=pd.DataFrame(history), record=record)
 
 
 def _save_state(path: Path, identity: dict[str, Any], model: GraspDetector, optimizer: torch.optim.Optimizer,
-                history: list[dict[str, Any]], best: dict[str, Any], epoch: int, elapsed: float) -> None:
+                history: list[dict[str, Any]], best: dict[str, Any], epoch: int, elapsed: float,
+                step_losses: list[float]) -> None:
     """Write the resume checkpoint (a :data:`RESUME_KIND` checkpoint, atomically)."""
     save_plain_checkpoint(path, RESUME_KIND, {
         "identity": identity, "model": model.state_dict(), "optimizer": optimizer.state_dict(),
-        "history": history, "best": best, "epoch": epoch, "elapsed_s": elapsed})
+        "history": history, "best": best, "epoch": epoch, "elapsed_s": elapsed, "step_losses": step_losses})
 
 
 def data_files(dataset: CornellDataset, indices: Sequence[int], role: str) -> dict[str, str]:
@@ -390,29 +476,50 @@ def cached_detector(spec: DetectorSpec, config: TrainConfig, dataset: CornellDat
     holds the record and the key), :data:`RECORD_NAME` (record and history) and ``key.json``; the record
     carries ``key``, the short digest. ``images`` (position -> loaded image) avoids re-reading images shared
     by several runs. An unfinished run resumes from :data:`CHECKPOINT_NAME` in the key's work folder.
+    Under ``torchrun`` (data parallel) rank 0 looks the key up and tells the others; on a miss every rank
+    trains (rank 0 inside the cache's entry lock, the others in the same work folder, writing nothing),
+    rank 0 publishes the entry and every rank returns the same model.
     """
     cache = as_cache(cache_root)
     key = run_key(spec, config, dataset, train_indices, val_indices, device=device)
     built: list[TrainedDetector] = []
+    ctx = context()
 
     def take(indices: Sequence[int]) -> list[LoadedImage]:
         if images is None:
             return load_images(dataset, indices, depth=spec.channels == "rgd", progress=progress)
         return [images[int(i)] for i in indices]
 
-    def build(staged: Path, work: Path) -> None:
+    def train_in(work: Path) -> TrainedDetector:
         result = train_detector(spec, take(train_indices), take(val_indices), config, work, device=device,
                                 progress=progress)
         record = {**result.record, "key": key.short, "from_cache": False}
-        save_checkpoint(result.model, staged / MODEL_NAME, extra={"record": record, "cache_key": key.as_record()})
-        atomic_write_text(staged / RECORD_NAME, json.dumps({"record": record,
+        return TrainedDetector(model=result.model, history=result.history, record=record, key=key)
+
+    def build(staged: Path, work: Path) -> None:
+        result = train_in(work)
+        save_checkpoint(result.model, staged / MODEL_NAME, extra={"record": result.record,
+                                                                  "cache_key": key.as_record()})
+        atomic_write_text(staged / RECORD_NAME, json.dumps({"record": result.record,
                                                             "history": result.history.to_dict("records")},
                                                            indent=1, default=float))
-        built.append(TrainedDetector(model=result.model, history=result.history, record=record, key=key))
+        built.append(result)
 
-    entry, _ = cache.get_or_build(key, build)
-    if built:
-        return built[0]
+    if ctx.active:  # rank 0 owns the entry; the others train beside it in the key's work folder
+        found = broadcast_object(cache.lookup(key) is not None if ctx.is_main else None, ctx)
+        if not found:
+            if ctx.is_main:
+                cache.get_or_build(key, build)
+            else:
+                built.append(train_in(cache.work_dir(key)))
+        barrier(ctx)
+        if built:
+            return built[0]
+        entry = cache.entry_dir(key)
+    else:
+        entry, _ = cache.get_or_build(key, build)
+        if built:
+            return built[0]
     stored = json.loads((entry / RECORD_NAME).read_text())
     loaded = load_checkpoint(entry / MODEL_NAME)
     return TrainedDetector(model=loaded.model.to(device).eval(), history=pd.DataFrame(stored["history"]),

@@ -20,7 +20,7 @@ from typing import Any
 from graspsr_lib import paths
 from graspsr_lib.common.locks import LockHeld
 from graspsr_lib.runner import notebooks as nbs
-from graspsr_lib.runner.commands import add_detect_command, add_upscale_command
+from graspsr_lib.runner.commands import add_detect_command, add_train_command, add_upscale_command
 from graspsr_lib.runner.profiles import (Profile, available_profiles, check_profile, check_profile_name,
                                          load_profile, load_profile_file, parse_cli_value)
 
@@ -71,6 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(reproduce)
     add_upscale_command(sub)
     add_detect_command(sub)
+    add_train_command(sub)
     data = sub.add_parser("data", help="build the embedded datasets explicitly")
     data.add_argument("action", choices=["build"], help="build (or find in the cache) the rendered dataset")
     data.add_argument("--size", choices=["smoke", "default", "paper"], default="default",
@@ -290,6 +291,14 @@ def _dispatch(args: argparse.Namespace) -> int:
         from graspsr_lib.grasp.detect import run_detect
 
         return run_detect(args)
+    if args.command == "train":
+        if args.target == "detector":
+            from graspsr_lib.grasp.train_command import run_train_detector
+
+            return run_train_detector(args)
+        from graspsr_lib.sr.train_command import run_train_sr
+
+        return run_train_sr(args)
     if args.command == "cache":
         if args.cache_command == "ls":
             return cmd_cache_ls(args.diff)

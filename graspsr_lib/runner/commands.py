@@ -75,3 +75,41 @@ def add_upscale_command(subparsers: argparse._SubParsersAction) -> argparse.Argu
     parser.add_argument("--overlap", type=non_negative_int, default=None,
                         help="tile overlap in LR pixels, >= 0 (default: the chain's)")
     return parser
+
+
+#: The ``train`` subcommand's models and where each one's work lives (imported when it runs).
+TRAIN_TARGETS: tuple[str, ...] = ("detector", "sr")
+RENDERED_SIZES: tuple[str, ...] = ("smoke", "default", "paper")
+
+
+def add_train_command(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``train detector|sr --config FILE.json --run-dir DIR [data source] [--device D] [--stop-after N]``.
+
+    Run alone (one process) or under ``torchrun --nproc_per_node N -m graspsr_lib train ...`` (data
+    parallel: the config's ``batch_size`` is the global batch). Run by
+    :func:`graspsr_lib.grasp.train_command.run_train_detector` / :func:`graspsr_lib.sr.train_command.run_train_sr`.
+    """
+    parser = subparsers.add_parser(
+        "train", help="train one detector or one SR module (also under torchrun, data parallel)",
+        description="Train one grasp detector or one SR module from a JSON config, alone or under "
+                    "'torchrun --nproc_per_node N -m graspsr_lib train ...' (gloo on CPU, nccl on CUDA; the "
+                    "config's batch_size is the global batch, split over the processes). Rank 0 writes the "
+                    "checkpoint and the results in --run-dir; a run dir with a checkpoint resumes.")
+    parser.add_argument("target", choices=TRAIN_TARGETS, help="what to train")
+    parser.add_argument("--config", type=Path, required=True,
+                        help="JSON file: detector {\"spec\": {...DetectorSpec}, \"train_config\": {...}}; "
+                             "sr {\"train_config\": {...sr TrainConfig}}")
+    parser.add_argument("--run-dir", type=Path, required=True,
+                        help="checkpoint and results folder (all ranks must see the same one)")
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--cornell", type=Path, default=None, help="detector: a Cornell-format folder")
+    source.add_argument("--rendered", choices=RENDERED_SIZES, default=None,
+                        help="detector: the rendered Cornell-format dataset of this size (built if absent)")
+    source.add_argument("--photos", default=None,
+                        help="sr: 'embedded' (the package's photographs) or a folder of PNG/JPEG images")
+    parser.add_argument("--val-images", type=non_negative_int, default=0,
+                        help="detector: the last N images (dataset order) select the epoch (default 0: the last epoch)")
+    parser.add_argument("--device", default="cpu", help="cpu or cuda (under torchrun: cuda:LOCAL_RANK)")
+    parser.add_argument("--stop-after", type=positive_int, default=None,
+                        help="stop after this many epochs (detector) or iterations (sr), checkpoint written")
+    return parser

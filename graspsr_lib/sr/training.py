@@ -52,6 +52,17 @@ from graspsr_lib.common import provenance
 from graspsr_lib.common.atomic import atomic_write_text, atomic_write_with, replace_folder
 from graspsr_lib.common.cache import DIGEST_CHARS, KEY_FILE, Cache, CacheKey, make_key
 from graspsr_lib.common.checkpoints import CheckpointError, load_checkpoint, safe_load, save_checkpoint
+from graspsr_lib.common.distributed import (
+    DistContext,
+    all_reduce_sum,
+    barrier,
+    broadcast_object,
+    context,
+    per_rank_batch,
+    shard,
+    unwrap,
+    wrap_model,
+)
 from graspsr_lib.sr.networks import NETWORKS, build_network, count_parameters
 from graspsr_lib.sr.patches import DEFAULT_PATCH, ImagePair, PatchSampler, pairs_fingerprint
 
@@ -200,6 +211,7 @@ class TrainedModule:
     ``history``: L1 loss of each iteration done, in order. ``wall_time_s``: training time summed over
     resumed sessions. ``path``: its cache folder, when it was saved. ``key_record``: its cache key as
     written to ``key.json`` (:meth:`CacheKey.as_record`), when known (``None`` for folders without one).
+    ``distributed``: ``{"world_size", "backend"}`` of the run that trained it (``None`` when not recorded).
     """
 
     model: nn.Module
@@ -212,6 +224,7 @@ class TrainedModule:
     parent_fingerprint: str | None = None
     path: Path | None = None
     key_record: dict[str, Any] | None = None
+    distributed: dict[str, Any] | None = None
 
     @property
     def complete(self) -> bool:
@@ -254,8 +267,18 @@ def train_module(
     ``stop_after``: stop once that many iterations are done (a checkpoint is written), returning an
     incomplete module. ``callback(iterations_done, loss)`` runs after each iteration (and its
     checkpoint); an exception from it interrupts the run. Returns the model in eval mode.
+
+    Under ``torchrun`` (:func:`graspsr_lib.common.distributed.context` active) the run is data parallel:
+    ``config.batch_size`` is the global batch (divisible by the world size, else ``ValueError``); every
+    rank draws the same global batch from the same seeded generator and trains its
+    :func:`~graspsr_lib.common.distributed.shard` under DDP (global batch-norm statistics), so the losses
+    and weights are the one-process run's to float rounding; rank 0 alone writes the checkpoint (the
+    others wait), every rank resumes from the same file, and the module's record holds world size and
+    backend (not its key: see :mod:`graspsr_lib.grasp.training`'s note on equivalence).
     """
     device = torch.device(device)
+    ctx = context()
+    per_rank_batch(config.batch_size, ctx, what="TrainConfig.batch_size")
     sampler = PatchSampler(pairs, scale=config.scale, patch=config.patch, augment=config.augment, names=names)
     data_fp = data_fingerprint if data_fingerprint is not None else pairs_fingerprint(pairs)
     parent = init.fingerprint if init is not None else None
@@ -265,6 +288,9 @@ def train_module(
         _check_positive_int("stop_after", stop_after)
     end = config.iterations if stop_after is None else min(stop_after, config.iterations)
     checkpoint_path = Path(workdir) / CHECKPOINT_FILE
+    if ctx.is_main:
+        Path(workdir).mkdir(parents=True, exist_ok=True)
+    barrier(ctx)
     with _training_environment(config, device):
         torch.manual_seed(config.seed)
         model = build_module_network(config).to(device)
@@ -287,6 +313,9 @@ def train_module(
         session_start = time.perf_counter()
 
         def save() -> None:
+            if not ctx.is_main:
+                barrier(ctx)
+                return
             save_checkpoint(
                 checkpoint_path,
                 CHECKPOINT_KIND,
@@ -301,15 +330,17 @@ def train_module(
                     "wall_time_s": wall_before + time.perf_counter() - session_start,
                 },
             )
+            barrier(ctx)
 
-        model.train()
+        trained = wrap_model(model, ctx)
+        trained.train()
         bar = tqdm(
             total=config.iterations, initial=start, desc=f"{config.network} x{config.scale}", unit="it",
-            mininterval=PROGRESS_MININTERVAL_S, disable=not progress,
+            mininterval=PROGRESS_MININTERVAL_S, disable=not progress or not ctx.is_main,
         )
         try:
             for iteration in range(start, end):
-                loss = _train_step(model, optimizer, sampler, rng, config, iteration, device)
+                loss = _train_step(trained, optimizer, sampler, rng, config, iteration, device, ctx)
                 history.append(loss)
                 done = iteration + 1
                 if done % config.checkpoint_every == 0 or done == end:
@@ -320,6 +351,7 @@ def train_module(
                     callback(done, loss)
         finally:
             bar.close()
+            unwrap(trained)
         model.eval()
         return TrainedModule(
             model=model,
@@ -331,6 +363,7 @@ def train_module(
             iterations_done=len(history),
             parent_fingerprint=parent,
             key_record=key.as_record(),
+            distributed=ctx.record(),
         )
 
 
@@ -422,6 +455,8 @@ def write_module_files(module: TrainedModule, folder: Path) -> None:
         "iterations_done": module.iterations_done,
         "wall_time_s": module.wall_time_s,
         "final_loss": module.history[-1] if module.history else None,
+        "seed": module.config.seed,
+        "distributed": module.distributed,
         "parameters": count_parameters(module.model),
         "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "git": provenance.git_state(),
@@ -470,6 +505,7 @@ def load_module(path: Path, *, device: str | torch.device = "cpu") -> TrainedMod
         parent_fingerprint=metadata["parent_fingerprint"],
         path=folder,
         key_record=key_record,
+        distributed=metadata.get("distributed"),
     )
 
 
@@ -521,7 +557,21 @@ def _cached(
         write_module_files(module, staged)
         trained.append(module)
 
-    folder, built = cache.get_or_build(key, build)
+    ctx = context()
+    if ctx.active:  # rank 0 owns the entry; the others train beside it in the key's work folder
+        found = broadcast_object(cache.lookup(key) is not None if ctx.is_main else None, ctx)
+        folder, built = cache.entry_dir(key), False
+        if not found:
+            if ctx.is_main:
+                folder, built = cache.get_or_build(key, build)
+            else:
+                module = train_module(config, pairs() if callable(pairs) else pairs, workdir=cache.work_dir(key),
+                                      progress=False, data_fingerprint=data_fingerprint, init=parent, device=device)
+                trained.append(module)
+                built = True
+        barrier(ctx)
+    else:
+        folder, built = cache.get_or_build(key, build)
     if not built:
         return load_module(folder, device=device)
     module = trained[0]
@@ -537,11 +587,18 @@ def _train_step(
     config: TrainConfig,
     iteration: int,
     device: torch.device,
+    ctx: DistContext,
 ) -> float:
-    """One Adam step on one sampled batch at the scheduled rate; returns the batch's L1 loss."""
+    """One Adam step on one sampled batch at the scheduled rate; returns the global batch's L1 loss.
+
+    Every rank draws the whole global batch ``(batch_size, 3, p, p)`` from ``rng`` (so the generator
+    stays the same on every rank) and trains on its :func:`~graspsr_lib.common.distributed.shard`; with
+    equal slices the DDP-averaged gradient of the slice means is that of the global mean.
+    """
     for group in optimizer.param_groups:
         group["lr"] = config.lr_at(iteration)
-    lr_batch, target_batch = (t.to(device) for t in sampler.sample(config.batch_size, rng))
+    part = shard(config.batch_size, ctx.rank, ctx.world_size)
+    lr_batch, target_batch = (t[part].to(device) for t in sampler.sample(config.batch_size, rng))
     with torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=config.bf16):
         output = model(lr_batch)
     if output.shape != target_batch.shape:
@@ -553,7 +610,7 @@ def _train_step(
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     optimizer.step()
-    return float(loss.item())
+    return all_reduce_sum(float(loss.item()), ctx, device) / ctx.world_size
 
 
 @contextlib.contextmanager

@@ -148,10 +148,10 @@ def _fake_training(monkeypatch: pytest.MonkeyPatch, val_25: list[float], val_35:
     """Epochs that set every output-layer bias to the epoch number (1-based) and validation scores
     taken in turn from the lists (25% and 35%; 30% and 40% score 0)."""
 
-    def fake_epoch(model, optimizer, images, spec, config, epoch, progress):
+    def fake_epoch(model, optimizer, images, spec, config, epoch, progress, ctx):
         with torch.no_grad():
             model.detection.bias.fill_(epoch + 1.0)
-        return {"train_loss": 1.0, "train_images": len(images), "train_skipped": 0}
+        return {"train_loss": 1.0, "train_images": len(images), "train_skipped": 0}, [1.0]
 
     calls = iter(range(len(val_25)))
 
