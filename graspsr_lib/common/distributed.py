@@ -255,7 +255,11 @@ def wrap_model(model: torch.nn.Module, ctx: DistContext) -> torch.nn.Module:
     _swap_batchnorm(model, to_global=True)
     device = next(model.parameters()).device
     ids = [device.index if device.index is not None else torch.cuda.current_device()] if device.type == "cuda" else None
-    return DistributedDataParallel(model, device_ids=ids, broadcast_buffers=False)
+    import warnings
+
+    with warnings.catch_warnings():  # its suggested replacement still syncs at init, the same here
+        warnings.simplefilter("ignore", FutureWarning)
+        return DistributedDataParallel(model, device_ids=ids, broadcast_buffers=False)
 
 
 def unwrap(model: torch.nn.Module) -> torch.nn.Module:

@@ -90,6 +90,10 @@ def space_to_depth(x: torch.Tensor, block: int = 2) -> torch.Tensor:
     pad_h, pad_w = (-x.shape[-2]) % block, (-x.shape[-1]) % block
     if pad_h or pad_w:
         x = F.pad(x, (0, pad_w, 0, pad_h))
+    if x.shape[0] == 0:  # pixel_unshuffle keeps the shape of an empty batch (torch 2.14); same layout by hand
+        n, c, h, w = x.shape
+        return (x.reshape(n, c, h // block, block, w // block, block).permute(0, 1, 3, 5, 2, 4)
+                .reshape(n, c * block * block, h // block, w // block))
     return F.pixel_unshuffle(x, block)
 
 

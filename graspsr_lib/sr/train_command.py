@@ -53,7 +53,7 @@ def training_pairs(photos: list[tuple[str, np.ndarray]], scale: int, seed: int) 
     pairs = []
     for _, image in photos:
         h, w = (image.shape[0] // scale) * scale, (image.shape[1] // scale) * scale
-        target = np.ascontiguousarray(image[:h, :w])
+        target = np.array(image[:h, :w], dtype=np.uint8, order="C")  # a writable copy
         if scale == 1:
             lr = np.clip(target + rng.normal(0.0, DENOISER_SIGMA, target.shape), 0, 255).round().astype(np.uint8)
         else:
