@@ -29,6 +29,7 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
+from graspsr_lib.common import distributed
 from graspsr_lib.common.cache import Cache
 from graspsr_lib.grasp.cornell import CornellDataset
 from graspsr_lib.grasp.crop import CROP_SIZE_PX, CroppedSample
@@ -187,15 +188,33 @@ class Plan:
 
 def cross_validate(dataset: CornellDataset, images: dict[int, LoadedImage], plan: Plan,
                    cache_root: Cache | Path, *,
-                   device: str = "cpu", progress: bool = True) -> tuple[pd.DataFrame, dict[tuple[str, str, int], TrainedDetector]]:
+                   device: str = "cpu", progress: bool = True,
+                   fold_parallel: bool = False) -> tuple[pd.DataFrame, dict[tuple[str, str, int], TrainedDetector]]:
     """Train and score every fold of ``plan``; returns one row per (split, fold, row) plus the trivial
     baseline per (split, fold), and the trained models by ``(row label, split, fold)``.
 
-    ``cache_root``: the model cache (a ``Cache`` or its root folder) of :func:`cached_detector`."""
+    ``cache_root``: the model cache (a ``Cache`` or its root folder) of :func:`cached_detector`.
+    Under ``torchrun`` each training is data parallel over the ranks; with ``fold_parallel`` the
+    trainings are instead shared out round robin (:func:`graspsr_lib.common.distributed.run_scheduled`),
+    each trained once, alone on its rank, into the shared cache; then every rank scores the folds from the
+    cache (the same rows on every rank)."""
     rows, models = [], {}
     jobs = [(label, split, fold) for (label, split), n in plan.folds.items() for fold in range(n)]
     splits = {s: fold_splits(dataset, s, k=plan.k, seed=plan.seed, val_fraction=plan.val_fraction)
               for s in SPLITS if any(j[1] == s for j in jobs)}
+
+    def train(job: tuple[str, str, int]) -> TrainedDetector:
+        label, split, fold = job
+        row = row_from_label(label)
+        parts = splits[split][fold]
+        return cached_detector(row.detector(plan.width_mult[row.backbone], (plan.pretrained or {}).get(row.backbone)),
+                               plan.config, dataset, parts.train, parts.val, cache_root, images=images,
+                               device=device, progress=progress)
+
+    ctx = distributed.context()
+    if fold_parallel and ctx.active:
+        distributed.run_scheduled(jobs, lambda job: train(job).record["key"], ctx)
+        distributed.barrier(ctx)
     for split, parts in splits.items():
         used = sorted({fold for _, s, fold in jobs if s == split})
         for fold in used:
@@ -205,10 +224,8 @@ def cross_validate(dataset: CornellDataset, images: dict[int, LoadedImage], plan
     for label, split, fold in tqdm(jobs, desc="Table 2.1 folds", disable=not progress):
         row = row_from_label(label)
         width = plan.width_mult[row.backbone]
-        pretrained = (plan.pretrained or {}).get(row.backbone)
         parts = splits[split][fold]
-        trained = cached_detector(row.detector(width, pretrained), plan.config, dataset, parts.train, parts.val,
-                                  cache_root, images=images, device=device, progress=progress)
+        trained = train((label, split, fold))
         test = evaluation_samples([images[int(i)] for i in parts.test], row.input_size)
         grasps = predict_top1(trained.model, test, row.channels, bf16=plan.config.bf16,
                               channels_last=plan.config.channels_last)

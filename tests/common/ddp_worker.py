@@ -3,7 +3,7 @@
 ``python -m torch.distributed.run --nproc_per_node N tests/common/ddp_worker.py MODE OUT.json [ARGS]``:
 
 * ``grads CORNELL``: one detector step's loss and gradients (global batch 3 split 2/1, GlobalBatchNorm)
-  -> rank 0 writes ``{"loss", "grads": {name: list}}``;
+  -> rank 0 writes ``{"loss", "grads": {name: list}}``; env ``GRADS_DTYPE=float64``: the model in float64;
 * ``folds PHOTOS``: the fold scheduler trains 4 tiny SR modules (seeds 0..3) over the ranks -> rank 0
   writes each fold's rank, fingerprint and losses;
 * ``fail``: rank 1 raises ``ValueError("rank 1 failed on purpose")`` while rank 0 waits in a collective.
@@ -25,6 +25,16 @@ from graspsr_lib.common import distributed  # noqa: E402
 TINY_DETECTOR = {"backbone": "darknet19", "input_size": 224, "width_mult": 0.125}
 
 
+def _smooth_loss():
+    """The thesis loss less its two discontinuous parts: the probability term, whose target is the Jaccard
+    index of the box at the argmax angle class (at initialisation the class logits are nearly equal, so
+    float rounding flips argmaxes), and the Jaccard-thresholded ignoring of empty slots. Either makes
+    gradients of two float-rounding-close forwards differ by far more than rounding."""
+    from graspsr_lib.grasp.loss import LossConfig
+
+    return LossConfig(lambda_prob=0.0, noobj_ignore_jaccard=None)
+
+
 def detector_step(cornell: Path) -> tuple[float, dict[str, torch.Tensor]]:
     """Loss and gradients of the one step of epoch 0 on 3 images (global batch 3: split 2/1 over two
     ranks), by the training code's own ``_epoch``, in this process's context (one process or DDP)."""
@@ -34,8 +44,10 @@ def detector_step(cornell: Path) -> tuple[float, dict[str, torch.Tensor]]:
     ctx = distributed.context()
     images = training.load_images(CornellDataset.from_root(cornell), progress=False)
     spec = training.DetectorSpec(**TINY_DETECTOR)
-    config = training.TrainConfig(epochs=1, batch_size=3, learning_rate=1e-3)
+    config = training.TrainConfig(epochs=1, batch_size=3, learning_rate=1e-3, loss=_smooth_loss())
     model = spec.build(0).to(memory_format=torch.channels_last)
+    if os.environ.get("GRADS_DTYPE") == "float64":  # the accurate reference (the input is cast to it)
+        model = model.double()
     wrapped = distributed.wrap_model(model, ctx)
     optimizer = torch.optim.SGD(model.parameters(), lr=0.0)  # the gradients stay in .grad after the step
     row, losses = training._epoch(wrapped, optimizer, images[:3], spec, config, 0, False, ctx)
@@ -71,7 +83,8 @@ def main() -> int:
             photos = Path(sys.argv[3])
             results = distributed.run_scheduled([0, 1, 2, 3], lambda seed: fold_job(photos, seed), ctx)
             if ctx.is_main:
-                serial = [fold_job(photos, seed) for seed in [0, 1, 2, 3]]
+                with distributed.local_only():  # the serial reference, alone on rank 0
+                    serial = [fold_job(photos, seed) for seed in [0, 1, 2, 3]]
                 out.write_text(json.dumps({"scheduled": results, "serial": serial}))
         elif mode == "fail":
             if ctx.rank == 1:

@@ -30,11 +30,12 @@ RELATIVE_TOLERANCE = 1e-4
 
 DETECTOR_CONFIG = {"spec": {"backbone": "darknet19", "input_size": 224, "width_mult": 0.125},
                    # 5 training images, global batch 2: steps of 2, 2 and 1 images (the last one leaves
-                   # rank 1 an empty slice); 7 epochs = 21 steps. lr 1e-5: Adam's first steps move each
-                   # weight by about +-lr whatever the gradient's size, so fp32 rounding of near-zero
-                   # gradients grows with lr (at 1e-3 the losses part by 3% in 20 steps, in any two runs
-                   # whose sums are ordered differently, such as two thread counts)
-                   "train_config": {"epochs": 7, "batch_size": 2, "warmup_epochs": 1, "learning_rate": 1e-5}}
+                   # rank 1 an empty slice); 7 epochs = 21 steps. lr 2e-6: Adam's first steps move each
+                   # weight by about +-lr whatever the gradient's size, and the fp32 gradient of this
+                   # network is ~2% off its float64 value (see the gradient test), so rounding differences
+                   # grow with lr (at 1e-3 the losses part by 3% in 20 steps, at 1e-5 by 2e-4: the same
+                   # happens between any two runs whose sums are ordered differently, e.g. thread counts)
+                   "train_config": {"epochs": 7, "batch_size": 2, "warmup_epochs": 1, "learning_rate": 2e-6}}
 SR_CONFIG = {"train_config": {"network": "dncnn", "network_kwargs": {"depth": 3, "width": 4}, "scale": 1,
                               "batch_size": 4, "patch": 8, "iterations": 20, "lr": 1e-3, "lr_milestones": [],
                               "threads": 1, "checkpoint_every": 5}}
@@ -170,17 +171,27 @@ def test_train_subcommand_parses_without_heavy_imports() -> None:
 
 
 @pytest.mark.distributed
-def test_detector_gradient_of_a_split_batch_is_the_one_process_gradient(cornell: Path, tmp_path: Path) -> None:
-    """One step, global batch 3 split 2/1 over the ranks: same loss and gradient as one process (GlobalBatchNorm
-    gives the statistics of all 3 images; without it rank 1's single image would normalise by itself)."""
+def test_detector_gradient_of_a_split_batch_is_as_accurate_as_one_process(cornell: Path, tmp_path: Path) -> None:
+    """One step, global batch 3 split 2/1 over the ranks, against the float64 gradient of one process.
+
+    The fp32 one-process gradient is itself about 2% (relative L2) off the float64 one: the batch-norm
+    backward of this network at initialisation cancels most of its terms, so fp32 rounding shows. The
+    2-process gradient (GlobalBatchNorm, DDP average, loss weighted by each rank's share) must be as close
+    to float64 as the one-process fp32 gradient is; a missing statistics sync (rank 1 normalising its one
+    image by itself) or a wrong loss weight puts it tens of percent off."""
+    _ok(_run([str(WORKER), "grads", str(tmp_path / "ref.json"), str(cornell)], GRADS_DTYPE="float64"))
     _ok(_run([str(WORKER), "grads", str(tmp_path / "one.json"), str(cornell)]))
     _ok(_run([str(WORKER), "grads", str(tmp_path / "two.json"), str(cornell)], nproc=2))
-    one, two = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("one", "two"))
+    ref, one, two = (json.loads((tmp_path / f"{n}.json").read_text()) for n in ("ref", "one", "two"))
     assert (one["world_size"], two["world_size"]) == (1, 2)
     assert abs(one["loss"] - two["loss"]) <= 1e-5 * abs(one["loss"])
-    for name, grad in one["grads"].items():
-        g1, g2 = np.asarray(grad), np.asarray(two["grads"][name])
-        assert np.max(np.abs(g1 - g2)) <= 1e-4 * max(np.max(np.abs(g1)), 1e-12), name
+    flat = {n: np.concatenate([np.asarray(r["grads"][k]) for k in ref["grads"]]) for n, r in
+            (("ref", ref), ("one", one), ("two", two))}
+
+    def error(name: str) -> float:
+        return float(np.linalg.norm(flat[name] - flat["ref"]) / np.linalg.norm(flat["ref"]))
+
+    assert error("one") < 0.1 and error("two") <= 2 * error("one") + 1e-6, (error("one"), error("two"))
 
 
 @pytest.mark.distributed
