@@ -203,7 +203,7 @@ def cross_validate(dataset: CornellDataset, images: dict[int, LoadedImage], plan
     splits = {s: fold_splits(dataset, s, k=plan.k, seed=plan.seed, val_fraction=plan.val_fraction)
               for s in SPLITS if any(j[1] == s for j in jobs)}
 
-    def train(job: tuple[str, str, int]) -> TrainedDetector:
+    def train_fold(job: tuple[str, str, int]) -> TrainedDetector:
         label, split, fold = job
         row = row_from_label(label)
         parts = splits[split][fold]
@@ -213,7 +213,7 @@ def cross_validate(dataset: CornellDataset, images: dict[int, LoadedImage], plan
 
     ctx = distributed.context()
     if fold_parallel and ctx.active:
-        distributed.run_scheduled(jobs, lambda job: train(job).record["key"], ctx)
+        distributed.run_scheduled(jobs, lambda job: train_fold(job).record["key"], ctx)
         distributed.barrier(ctx)
     for split, parts in splits.items():
         used = sorted({fold for _, s, fold in jobs if s == split})
@@ -225,7 +225,7 @@ def cross_validate(dataset: CornellDataset, images: dict[int, LoadedImage], plan
         row = row_from_label(label)
         width = plan.width_mult[row.backbone]
         parts = splits[split][fold]
-        trained = train((label, split, fold))
+        trained = train_fold((label, split, fold))
         test = evaluation_samples([images[int(i)] for i in parts.test], row.input_size)
         grasps = predict_top1(trained.model, test, row.channels, bf16=plan.config.bf16,
                               channels_last=plan.config.channels_last)
