@@ -56,15 +56,18 @@ def detector_step(cornell: Path) -> tuple[float, dict[str, torch.Tensor]]:
     return losses[0], {n: p.grad.detach().clone() for n, p in distributed.unwrap(wrapped).named_parameters()}
 
 
-def fold_job(photos: Path, seed: int) -> dict:
-    """One tiny SR training (10 iterations, seed ``seed``) alone on this rank."""
+def fold_job(photos: Path, seed: int, tag: str) -> dict:
+    """One tiny SR training (10 iterations, seed ``seed``) alone on this rank, in a fresh work folder named
+    by ``tag``, the launcher's rank, the seed and the process id."""
     from graspsr_lib.sr.train_command import photographs, training_pairs
     from graspsr_lib.sr.training import TrainConfig, train_module
 
     config = TrainConfig(network="dncnn", network_kwargs={"depth": 3, "width": 4}, scale=1, batch_size=4, patch=8,
                          iterations=10, lr=1e-3, lr_milestones=(), threads=1, checkpoint_every=10, seed=seed)
     pairs = training_pairs(photographs(str(photos)), 1, seed)
-    work = Path(os.environ["FOLD_WORK"]) / f"rank{distributed.context().rank}_seed{seed}_{os.getpid()}"
+    work = Path(os.environ["FOLD_WORK"]) / f"{tag}_rank{os.environ.get('RANK', '0')}_seed{seed}_{os.getpid()}"
+    if work.exists():
+        raise AssertionError(f"{work}: fold trained twice")
     module = train_module(config, pairs, workdir=work, progress=False)
     return {"seed": seed, "rank": int(os.environ.get("RANK", "0")), "fingerprint": module.fingerprint,
             "history": module.history, "world_size_seen": distributed.context().world_size}
@@ -81,10 +84,10 @@ def main() -> int:
                                            "grads": {k: v.flatten().tolist() for k, v in grads.items()}}))
         elif mode == "folds":
             photos = Path(sys.argv[3])
-            results = distributed.run_scheduled([0, 1, 2, 3], lambda seed: fold_job(photos, seed), ctx)
+            results = distributed.run_scheduled([0, 1, 2, 3], lambda seed: fold_job(photos, seed, "scheduled"), ctx)
             if ctx.is_main:
                 with distributed.local_only():  # the serial reference, alone on rank 0
-                    serial = [fold_job(photos, seed) for seed in [0, 1, 2, 3]]
+                    serial = [fold_job(photos, seed, "serial") for seed in [0, 1, 2, 3]]
                 out.write_text(json.dumps({"scheduled": results, "serial": serial}))
         elif mode == "fail":
             if ctx.rank == 1:

@@ -63,13 +63,14 @@ def _relative(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.abs(np.asarray(a) - np.asarray(b)) / np.abs(np.asarray(a))))
 
 
-def _close_states(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor], rtol: float) -> None:
-    """Every floating tensor of ``b`` within ``rtol`` of ``a`` relative to the tensor's largest entry."""
+def _close_states(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor], rtol: float, atol: float = 0.0) -> None:
+    """Every floating tensor of ``b`` within ``rtol`` times the tensor's largest entry plus ``atol`` of ``a``
+    (``atol`` for tensors that are themselves tiny, such as batch-norm biases a few steps away from 0)."""
     assert a.keys() == b.keys()
     for name in a:
         if a[name].is_floating_point():
-            scale = float(a[name].abs().max()) or 1.0
-            assert float((a[name] - b[name]).abs().max()) <= rtol * scale, name
+            scale = float(a[name].abs().max())
+            assert float((a[name] - b[name]).abs().max()) <= rtol * scale + atol, name
         else:
             assert torch.equal(a[name], b[name]), name
 
@@ -215,7 +216,20 @@ def test_detector_torchrun_matches_one_process_and_resumes(cornell: Path, tmp_pa
         [training.CHECKPOINT_NAME, training.MODEL_NAME, training.RECORD_NAME])  # rank 0 alone wrote
     last_one, last_two = (load_checkpoint(tmp_path / n / training.CHECKPOINT_NAME, training.RESUME_KIND)
                           for n in ("one", "two"))
-    _close_states(last_one["model"], last_two["model"], rtol=1e-3)
+    # weights: the 2-process update (last - initial) within 5% (relative L2) of the 1-process update (1.2%
+    # measured; Adam moves near-zero-gradient weights by ~lr whatever their rounding, and the fp32 gradient
+    # itself is ~2% off float64, see the gradient test); batch-norm running statistics within 1e-4
+    initial = training.DetectorSpec(**DETECTOR_CONFIG["spec"]).build(0).state_dict()
+    weights = [k for k, v in last_one["model"].items() if v.is_floating_point() and "running" not in k]
+    running = [k for k in last_one["model"] if "running" in k]
+
+    def flat(state: dict[str, torch.Tensor], keys: list[str]) -> torch.Tensor:
+        return torch.cat([state[k].flatten().double() for k in keys])
+
+    one_w, two_w = flat(last_one["model"], weights), flat(last_two["model"], weights)
+    assert float((one_w - two_w).norm() / (one_w - flat(initial, weights)).norm()) <= 0.05
+    one_r, two_r = flat(last_one["model"], running), flat(last_two["model"], running)
+    assert float((one_r - two_r).norm() / one_r.norm()) <= RELATIVE_TOLERANCE
 
 
 @pytest.mark.distributed
@@ -253,7 +267,9 @@ def test_fold_scheduler_trains_each_fold_once_as_the_serial_run(photos: Path, tm
     assert all(r["world_size_seen"] == 1 for r in scheduled)  # each fold trained alone on its rank
     assert [r["fingerprint"] for r in scheduled] == [r["fingerprint"] for r in serial]
     assert [r["history"] for r in scheduled] == [r["history"] for r in serial]  # identical, not close
-    assert len(list((tmp_path / "work").iterdir())) == 8  # 4 scheduled + 4 serial runs, none twice
+    folders = sorted(p.name.rsplit("_", 1)[0] for p in (tmp_path / "work").iterdir())
+    assert folders == sorted([f"scheduled_rank{r}_seed{s}" for s, r in ((0, 0), (1, 1), (2, 0), (3, 1))]
+                             + [f"serial_rank0_seed{s}" for s in range(4)])  # each fold once per run
 
 
 @pytest.mark.distributed
