@@ -11,16 +11,12 @@ from pathlib import Path
 import pytest
 
 from graspsr_lib.common.locks import LockHeld, file_lock
+from tests.lock_holder import lock_held_elsewhere
 
 
 def test_second_holder_is_refused_naming_the_first(tmp_path):
     lock = tmp_path / "x.lock"
-    holder = subprocess.Popen([sys.executable, "-c", (
-        "import sys, time; from graspsr_lib.common.locks import file_lock\n"
-        f"with file_lock({str(lock)!r}, wait=False, what='run of 01'):\n"
-        "    print('held', flush=True); time.sleep(30)")], stdout=subprocess.PIPE, text=True)
-    try:
-        assert holder.stdout.readline().strip() == "held"
+    with lock_held_elsewhere(lock, "run of 01") as holder:
         with pytest.raises(LockHeld, match=f"run of 01 is in use by process {holder.pid}"):
             with file_lock(lock, wait=False, what="run of 01"):
                 pass
@@ -31,9 +27,6 @@ def test_second_holder_is_refused_naming_the_first(tmp_path):
         holder.wait(10)
         with file_lock(lock, wait=True, what="run of 01", timeout_s=5):
             pass
-    finally:
-        holder.kill()
-
 
 _CHILD = """
 import os, sys, time

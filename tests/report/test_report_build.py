@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pandas as pd
@@ -16,6 +14,7 @@ from graspsr_lib.report.build import latest_failures, recover_published, report_
 from graspsr_lib.report.layout import notebook_lock_path
 from graspsr_lib.report.run import RUN_FILE, Run, open_run
 from graspsr_lib.runner import cli
+from tests.lock_holder import lock_held_elsewhere
 from tests.runner.toys import toy_notebooks
 
 
@@ -53,17 +52,9 @@ def test_report_leaves_the_swap_of_a_running_notebook_alone(tmp_path: Path) -> N
     aside = profile_dir / ".01_toy.old"
     os.replace(published, aside)  # a run between the two renames of replace_folder, holding its lock
     lock = notebook_lock_path(profile_dir, "01_toy")
-    holder = subprocess.Popen([sys.executable, "-c", (
-        "import time; from graspsr_lib.common.locks import file_lock\n"
-        f"with file_lock({str(lock)!r}, wait=False, what='run'):\n"
-        "    print('held', flush=True); time.sleep(30)")], stdout=subprocess.PIPE, text=True)
-    try:
-        assert holder.stdout.readline().strip() == "held"
+    with lock_held_elsewhere(lock):
         assert recover_published(profile_dir, ["01_toy"]) == ["01_toy"]
         assert aside.is_dir() and not published.exists()
-    finally:
-        holder.kill()
-        holder.wait(10)
     assert recover_published(profile_dir, ["01_toy"]) == []
     assert (published / "manifest.json").is_file() and not aside.exists()
 
