@@ -35,26 +35,25 @@ def add_backend_option(parser: argparse.ArgumentParser) -> None:
                              "other runs")
 
 
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1 (``--tile 0`` or ``--top-k 0`` is refused, not read as the default)."""
+def _int_at_least(text: str, minimum: int, below: str) -> int:
+    """``text`` as an integer >= ``minimum``; ``argparse.ArgumentTypeError`` saying ``below`` otherwise."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} is not a positive integer (expected >= 1)")
+    if value < minimum:
+        raise argparse.ArgumentTypeError(f"{value} {below} (expected >= {minimum})")
     return value
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1 (``--tile 0`` or ``--top-k 0`` is refused, not read as the default)."""
+    return _int_at_least(text, 1, "is not a positive integer")
 
 
 def non_negative_int(text: str) -> int:
     """argparse type: an integer >= 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value} is negative (expected >= 0)")
-    return value
+    return _int_at_least(text, 0, "is negative")
 
 
 def add_detect_command(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
