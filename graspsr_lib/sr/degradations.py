@@ -183,12 +183,21 @@ def gaussian_kernel(sigma_x: float, sigma_y: float, angle_rad: float, size: int)
     return kernel / kernel.sum()
 
 
-def draw_params(track: str, rng: np.random.Generator) -> DegradationParams:
-    """Draw one image's parameters from ``TRACK_SETTINGS[track]`` (uniform ranges, angle in [0, pi))."""
+def draw_params(track: str, rng: np.random.Generator, *, shift_factor: float = 1.0) -> DegradationParams:
+    """Draw one image's parameters from ``TRACK_SETTINGS[track]`` (uniform ranges, angle in [0, pi)).
+
+    ``shift_factor`` (> 0) scales the misalignment range: each shift component is drawn from
+    ``[-f * max_shift_px, f * max_shift_px]`` HR px. 1 is the default setting (at most 1 LR px); larger
+    values give the harder setting in which registration matters more (see ``docs/protocols.md``).
+    With ``shift_factor = 1`` the draws are exactly those of the default setting.
+    """
     setting = TRACK_SETTINGS[_check_track(track)]
+    if isinstance(shift_factor, bool) or not isinstance(shift_factor, (int, float)) or not shift_factor > 0:
+        raise ValueError(f"draw_params: shift_factor must be a number > 0, got {shift_factor!r}")
+    max_shift = setting.max_shift_px * float(shift_factor)
     sigma_x, sigma_y = (float(v) for v in rng.uniform(*setting.kernel_sigma_px, size=2))
     angle = float(rng.uniform(0.0, math.pi))
-    shift_y, shift_x = (float(v) for v in rng.uniform(-setting.max_shift_px, setting.max_shift_px, size=2))
+    shift_y, shift_x = (float(v) for v in rng.uniform(-max_shift, max_shift, size=2))
     noise = float(rng.uniform(*setting.noise_sigma))
     return DegradationParams(
         track=cast(Track, track),
@@ -222,12 +231,16 @@ def degrade(hr: np.ndarray, params: DegradationParams) -> np.ndarray:
     return quantize_8bit(lr)
 
 
-def degrade_image(hr: np.ndarray, track: str, seed: int) -> tuple[np.ndarray, DegradationParams]:
-    """Draw parameters with ``np.random.default_rng(seed)`` and degrade ``hr``: ``(lr, params)``."""
+def degrade_image(hr: np.ndarray, track: str, seed: int, *, shift_factor: float = 1.0
+                  ) -> tuple[np.ndarray, DegradationParams]:
+    """Draw parameters with ``np.random.default_rng(seed)`` and degrade ``hr``: ``(lr, params)``.
+
+    ``shift_factor``: see :func:`draw_params`.
+    """
     _check_track(track)
     if not (_is_int(seed) and seed >= 0):
         raise ValueError(f"degrade_image: seed must be an integer >= 0, got {seed!r}")
-    params = draw_params(track, np.random.default_rng(seed))
+    params = draw_params(track, np.random.default_rng(seed), shift_factor=shift_factor)
     return degrade(hr, params), params
 
 

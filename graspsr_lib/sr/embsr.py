@@ -449,13 +449,18 @@ def track_seed(seed: int, track: str, name: str) -> int:
     return int.from_bytes(digest[:4], "little")
 
 
-def synthetic_track_inputs(hr_set: ImageSet, track: str, *, seed: int) -> DegradedSet:
-    """Degrade every HR image with :func:`graspsr_lib.sr.degradations.degrade_image` (seed per image)."""
+def synthetic_track_inputs(hr_set: ImageSet, track: str, *, seed: int, shift_factor: float = 1.0) -> DegradedSet:
+    """Degrade every HR image with :func:`graspsr_lib.sr.degradations.degrade_image` (seed per image).
+
+    ``shift_factor``: misalignment range relative to the default setting (1; see
+    :func:`graspsr_lib.sr.degradations.draw_params`).
+    """
     if track not in DEGRADED_TRACKS:
         raise ValueError(f"unknown track {track!r}: expected one of {list(DEGRADED_TRACKS)}")
     inputs, params = {}, {}
     for name, hr in hr_set.images.items():
-        inputs[name], params[name] = degrade_image(hr, track, track_seed(seed, track, name))
+        inputs[name], params[name] = degrade_image(hr, track, track_seed(seed, track, name),
+                                                   shift_factor=shift_factor)
     fingerprint = recipe_fingerprint(recipe="synthetic", track=track, images=images_fingerprint(inputs),
                                      params={n: p.as_dict() for n, p in params.items()})
     return DegradedSet(track, "synthetic", inputs, fingerprint, params=params)
