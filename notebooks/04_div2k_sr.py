@@ -30,6 +30,10 @@
 # * **Caveats of the thesis's columns** (`docs/protocols.md`): its DIV2K bicubic values
 #   (31.01 / 26.66 / 24.51) are the EDSR paper's 100-image values although it says it used 10 images
 #   (0801-0810); its "EDSR" column is likely EDSR+ (self-ensembled), so it is put beside our EDSR+.
+# * **Verdicts** follow one noise rule (`graspsr_lib/sr/verdicts.py`, printed with every verdict table): a
+#   claim "A beats B" is judged on the per-image paired PSNR differences over the same images; it holds only
+#   when their mean exceeds both 0.05 dB and two standard errors. A method resting on a module whose
+#   validation PSNR had not stopped improving is "not testable at this budget".
 # * Every module is cached by a key of its settings, data, seed, package versions and code (`docs/cache.md`);
 #   `05_ntire2018_tracks` reuses them.
 
@@ -72,6 +76,7 @@ overlap: int = 16  # tile overlap in LR pixels [>= 0]
 threads: int = 0  # torch CPU threads (0 keeps torch's default) [>= 0]
 device: str = "auto"  # auto, cpu or cuda
 figure_crop_px: int = 128  # side of the HR crops in the figure [>= 1]
+shift_factor: float = 1.0  # misalignment range of the synthetic track-2 inputs relative to the default (+-1 x4 LR px); > 1 is harder, registration searches up to 8 LR px [> 0]
 export_weights_mb: float = 20.0  # export the trained EMBSR chains beside the results below this size in MB [>= 0]
 
 # %%
@@ -82,10 +87,15 @@ from pathlib import Path
 
 import pandas as pd
 import torch
+from IPython.display import Markdown, display
 
 from graspsr_lib import paths
 from graspsr_lib.report.run import open_run
+from graspsr_lib.sr import evaluation as ev
 from graspsr_lib.sr import experiments as ex
+from graspsr_lib.sr import figures as srfig
+from graspsr_lib.sr import findings, tables
+from graspsr_lib.sr import verdicts as vd
 from graspsr_lib.sr.embsr import embsr_chain
 from graspsr_lib.sr.upscale import export_chains, register_chains
 
@@ -126,7 +136,9 @@ else:
     run.record_source("set5_reference", role="reference", kind="absent", root=None, note="Set5 not in the reference subsets")
 common = {"cache_root": cache_root, "progress": True, "device": device_name}
 recorded = {"settings": settings.as_dict(), "data": data.description, "dry_run": dry_run, "device": device_name}
+judged = {vd.NOISE_RULE_KEY: vd.NOISE_RULE}
 print(data.description)
+print(f"Noise rule of every verdict below: {vd.NOISE_RULE}")
 
 # %% [markdown]
 # ## Training
@@ -147,37 +159,40 @@ chains = {s: embsr_chain(models.track1, s, self_ensemble=settings.self_ensemble,
 figure_images = data.evaluation.names[:2]
 outputs = {}
 frames = []
+methods31 = {s: ev.table_3_1_methods(models, chains, settings, s, device=device_name) for s in ex.SCALES}
 for scale in ex.SCALES:
-    pairs = ex.bicubic_eval_pairs(data, scale, rounding=settings.rounding,
-                                  degradation=ex.DIV2K_LR_DEGRADATION[scale])
-    methods = ex.table_3_1_methods(models, chains, settings, scale, device=device_name)
-    frames.append(ex.evaluate(methods, pairs, ex.DIV2K_CONVENTION, outputs=outputs if scale == 4 else None,
+    pairs = ev.bicubic_eval_pairs(data, scale, rounding=settings.rounding,
+                                  degradation=ev.DIV2K_LR_DEGRADATION[scale])
+    frames.append(ev.evaluate(methods31[scale], pairs, ev.DIV2K_CONVENTION, outputs=outputs if scale == 4 else None,
                               keep=figure_images))
 per_image = pd.concat(frames, ignore_index=True)
-means = ex.summarise(per_image)
-table31 = ex.table_3_1(means)
-at = {s: means[means["scale"] == s] for s in ex.SCALES}
+means = ev.summarise(per_image)
+table31 = tables.table_3_1(means)
+untestable = vd.untestable_methods([m for s in ex.SCALES for m in methods31[s]])
 known = {m.fingerprint: m for m in [*models.track1.values(), *models.edsr.values(), *models.srcnn.values(),
                                     *models.vdsr.values()]}
-budget = ex.budget_table([m for s in ex.SCALES for m in ex.table_3_1_methods(models, chains, settings, s)], known)
+budget = tables.budget_table([m for s in ex.SCALES for m in methods31[s]], known)
 iterations_of = budget.set_index(["scale", "method"])["training_iterations"]
-claims31 = {"every learned method beats bicubic at every scale": ex.beats_bicubic_verdict(means),
-            f"EDSR-PP > EDSR at x2 (equal width; {iterations_of[(2, 'EDSR')]} iterations each; single pass)":
-                ex.ordering_verdict("EDSR-PP", "EDSR", at[2])}
+claims31 = vd.beats_bicubic_verdicts(per_image, untestable=untestable)
+claims31[f"EDSR-PP > EDSR at x2 (equal width; {iterations_of[(2, 'EDSR')]} iterations each; single pass)"] = \
+    vd.paired_verdict("EDSR-PP", "EDSR", per_image, scale=2, untestable=untestable)
 for s in ex.SCALES:
     spent = f"EMBSR {iterations_of[(s, 'EMBSR')]} vs EDSR {iterations_of[(s, 'EDSR')]} iterations"
-    claims31[f"EMBSR > EDSR at x{s} (equal width; {spent})"] = ex.ordering_verdict("EMBSR", "EDSR", at[s])
+    claims31[f"EMBSR > EDSR at x{s} (equal width; {spent})"] = vd.paired_verdict(
+        "EMBSR", "EDSR", per_image, scale=s, untestable=untestable)
     if settings.self_ensemble:
-        claims31[f"EMBSR > EDSR+ at x{s} (both self-ensembled; {spent})"] = ex.ordering_verdict("EMBSR", "EDSR+", at[s])
+        claims31[f"EMBSR > EDSR+ at x{s} (both self-ensembled; {spent})"] = vd.paired_verdict(
+            "EMBSR", "EDSR+", per_image, scale=s, untestable=untestable)
 run.write_table(table31, "table_3_1_div2k", thesis_ref="Table 3.1", sources=["sr_train", "sr_eval"],
                 caption=f"Mean PSNR (dB) on {len(data.evaluation.images)} evaluation images ({data.kind}: "
                         f"{data.description}), DIV2K convention (RGB, shave = scale + 6), beside the thesis's "
                         "Table 3.1. The thesis's EDSR column (likely EDSR+) is beside our EDSR+; its bicubic row "
                         "is the EDSR paper's 100-image DIV2K value.",
-                protocol={**ex.DIV2K_CONVENTION.as_dict(), **recorded}, verdicts=claims31)
+                protocol={**ev.DIV2K_CONVENTION.as_dict(), **judged, **recorded}, verdicts=vd.with_rule(claims31))
 run.write_table(per_image, "table_3_1_per_image", sources=["sr_train", "sr_eval"],
-                caption="Table 3.1 per evaluation image: PSNR, SSIM and runtime of each method.",
-                protocol={**ex.DIV2K_CONVENTION.as_dict(), **recorded})
+                caption="Table 3.1 per evaluation image: PSNR, SSIM and runtime of each method (the paired "
+                        "differences of the verdicts are taken over these rows).",
+                protocol={**ev.DIV2K_CONVENTION.as_dict(), **recorded})
 for claim, verdict in claims31.items():
     print(f"{claim}: {verdict}")
 table31
@@ -190,19 +205,21 @@ table31
 
 # %%
 names31 = list(dict.fromkeys(per_image["method"]))
-set5_means, set5_per_image = ex.benchmark_results(
-    set5_root, lambda s: ex.table_3_1_methods(models, chains, settings, s, device=device_name), ex.SCALES, names31,
+set5_means, set5_per_image = ev.benchmark_results(
+    set5_root, lambda s: ev.table_3_1_methods(models, chains, settings, s, device=device_name), ex.SCALES, names31,
     limit=1 if dry_run else 0, crop_px=ex.DRY_RUN_EVAL_CROP_PX if dry_run else 0)
 set5_claims = {"every learned method beats bicubic at every scale (Set5)": "not run: Set5 absent"}
 if set5_root is not None:
-    set5_claims["every learned method beats bicubic at every scale (Set5)"] = ex.beats_bicubic_verdict(set5_means)
-    classic = ex.bicubic_classic_rows([p for s in (2, 4) for p in ex.benchmark_eval_pairs(
+    set5_claims = vd.beats_bicubic_verdicts(set5_per_image, label=" (Set5)", untestable=untestable)
+    classic = ev.bicubic_classic_rows([p for s in (2, 4) for p in ev.benchmark_eval_pairs(
         set5_root, s, limit=1 if dry_run else 0, crop_px=ex.DRY_RUN_EVAL_CROP_PX if dry_run else 0)])
     set5_means = pd.concat([set5_means, classic], ignore_index=True)
 run.write_table(set5_means, "set5_benchmark", sources=["sr_train", "set5_reference"],
                 caption="Mean PSNR (dB) and SSIM on Set5 (provided LR files of the reference subset), benchmark "
                         "convention (Y of BT.601 rounded to 8 bit, shave = scale); 'not run' where Set5 is absent.",
-                protocol={**ex.BENCHMARK_CONVENTION.as_dict(), **recorded}, verdicts=set5_claims)
+                protocol={**ev.BENCHMARK_CONVENTION.as_dict(), **judged, **recorded}, verdicts=vd.with_rule(set5_claims))
+for claim, verdict in set5_claims.items():
+    print(f"{claim}: {verdict}")
 set5_means
 
 # %% [markdown]
@@ -213,7 +230,7 @@ set5_means
 # parent's) and seconds on this machine.
 
 # %%
-runtime = ex.runtime_table(means, budget)
+runtime = tables.runtime_table(means, budget)
 run.write_table(runtime, "runtime_parameters", sources=["sr_train", "sr_eval"],
                 caption=f"Runtime per evaluation image ({device_name}, {torch.get_num_threads()} threads, tiled "
                         f"{settings.tile} px / overlap {settings.overlap}) and per output megapixel, parameters and "
@@ -222,75 +239,118 @@ run.write_table(runtime, "runtime_parameters", sources=["sr_train", "sr_eval"],
 runtime
 
 # %% [markdown]
-# ## Table 3.2: DnCNN and DnResNet on misaligned and registered pairs (track 2)
+# ## Table 3.2: DnCNN and DnResNet on misaligned and registered pairs (track 2), against doing nothing
 #
 # The networks are trained on the track-2 ("mild") training inputs against the x4 bicubic downscale
 # of HR, either as given (misaligned) or registered to it by a sub-pixel translation (Section 3.3.2).
 # All four are evaluated on the same registered evaluation pairs in the x4 domain (RGB PSNR, 6 pixels
-# shaved after the registration margin). Without the real NTIRE 2018 files, the inputs come from the
-# synthetic mild track (`graspsr_lib/sr/degradations.py`), whose parameters are recorded below.
+# shaved after the registration margin). Rows the thesis does not have: what doing nothing scores (the
+# degraded input registered to the target and scored as is, and the input as given, the same border
+# cropped), and the two networks trained on misaligned pairs run on the evaluation inputs as given (no
+# registration anywhere; the thesis does not say on which inputs its misaligned networks were scored). There is no bicubic row: the x4 domain has no change of size, so bicubic
+# interpolation would be the identity; the registration itself resamples the input by a sub-pixel shift.
+# Each denoiser has to beat the registered input by the noise rule. Without the real NTIRE 2018 files,
+# the inputs come from the synthetic mild track (`graspsr_lib/sr/degradations.py`; `shift_factor` widens
+# its misalignment), whose parameters are recorded below.
 
 # %%
-degraded_train = ex.track_inputs(data, "mild", side="train", seed=seed)
-degraded_eval = ex.track_inputs(data, "mild", side="evaluation", seed=seed)
+degraded_train = ex.track_inputs(data, "mild", side="train", seed=seed, shift_factor=shift_factor)
+degraded_eval = ex.track_inputs(data, "mild", side="evaluation", seed=seed, shift_factor=shift_factor)
 denoisers = ex.train_denoisers(degraded_train, data, settings, **common)
-dn_per_image = ex.evaluate(ex.denoiser_methods(denoisers, settings, device=device_name),
-                           ex.denoiser_eval_pairs(degraded_eval, data, rounding=settings.rounding),
-                           ex.DENOISER_PROTOCOL)
-dn_means = ex.summarise(dn_per_image, ["method"])
-table32 = ex.table_3_2(dn_means)
-claims32 = {"DnResNet on registered pairs > DnResNet on misaligned pairs":
-                ex.ordering_verdict("DnResNet (aligned)", "DnResNet", dn_means),
-            "DnCNN on registered pairs > DnCNN on misaligned pairs":
-                ex.ordering_verdict("DnCNN (aligned)", "DnCNN", dn_means),
-            "DnResNet > DnCNN (registered pairs)": ex.ordering_verdict("DnResNet (aligned)", "DnCNN (aligned)", dn_means),
-            "DnResNet > DnCNN (misaligned pairs)": ex.ordering_verdict("DnResNet", "DnCNN", dn_means)}
+dn_per_image = ev.evaluate_denoisers(denoisers, degraded_eval, data, settings, device=device_name)
+dn_means = ev.summarise(dn_per_image, ["method"])
+table32 = tables.table_3_2(dn_means)
+dn_untestable = vd.untestable_methods(ev.denoiser_methods(denoisers, settings))
+claims32 = vd.beats_reference_verdicts(dn_per_image, tables.REGISTERED_INPUT, untestable=dn_untestable,
+                                       methods=list(denoisers))
+claims32[f"{tables.REGISTERED_INPUT} > {tables.UNREGISTERED_INPUT}"] = vd.paired_verdict(
+    tables.REGISTERED_INPUT, tables.UNREGISTERED_INPUT, dn_per_image)
+for better, worse, claim in (
+        ("DnResNet (aligned)", "DnResNet", "DnResNet on registered pairs > DnResNet on misaligned pairs"),
+        ("DnCNN (aligned)", "DnCNN", "DnCNN on registered pairs > DnCNN on misaligned pairs"),
+        ("DnResNet (aligned)", "DnCNN (aligned)", "DnResNet > DnCNN (registered pairs)"),
+        ("DnResNet", "DnCNN", "DnResNet > DnCNN (misaligned pairs)"),
+        ("DnCNN (aligned)", "DnCNN (unregistered input)", "DnCNN registered in training and evaluation > not at all"),
+        ("DnResNet (aligned)", "DnResNet (unregistered input)",
+         "DnResNet registered in training and evaluation > not at all")):
+    claims32[claim] = vd.paired_verdict(better, worse, dn_per_image, untestable=dn_untestable)
+shifts = findings.input_shifts(degraded_eval, data.evaluation, rounding=settings.rounding)
+gains = tables.registration_gain_table(dn_per_image)
+registration_note = findings.registration_note(gains, shifts, kind=degraded_eval.kind, shift_factor=shift_factor)
+dn_protocol = {**ev.DENOISER_PROTOCOL.as_dict(), "track": "mild", "inputs": degraded_eval.kind,
+               "shift_factor": shift_factor, **judged, **recorded}
 run.write_table(table32, "table_3_2_denoisers", thesis_ref="Table 3.2", sources=["sr_train", "sr_eval"],
                 caption=f"Mean PSNR (dB) in the x4 domain against the x4 bicubic downscale of HR, on the registered "
-                        f"{degraded_eval.kind} track-2 (mild) inputs of the evaluation images, beside the thesis's "
-                        "Table 3.2 (real NTIRE 2018 track 2, DIV2K validation).",
-                protocol={**ex.DENOISER_PROTOCOL.as_dict(), "track": "mild", "inputs": degraded_eval.kind,
-                          **recorded}, verdicts=claims32)
-degradations = pd.concat([ex.degradation_table(degraded_train).assign(side="train"),
-                          ex.degradation_table(degraded_eval).assign(side="evaluation")], ignore_index=True)
+                        f"{degraded_eval.kind} track-2 (mild) inputs of the evaluation images (the unregistered input "
+                        "row: the inputs as given), beside the thesis's Table 3.2 (real NTIRE 2018 track 2, DIV2K "
+                        "validation).", protocol=dn_protocol, verdicts=vd.with_rule(claims32))
+run.write_table(dn_per_image, "table_3_2_per_image", sources=["sr_train", "sr_eval"],
+                caption="Table 3.2 per evaluation image (the paired differences of the verdicts).", protocol=dn_protocol)
+run.write_table(gains, "registration_gain", thesis_ref="Table 3.2", sources=["sr_train", "sr_eval"],
+                caption="What registration gains in Table 3.2: mean paired difference over our evaluation images "
+                        "(standard error beside) and the thesis's difference of its means.",
+                protocol={**dn_protocol, "note": registration_note})
+degradations = pd.concat([tables.degradation_table(degraded_train).assign(side="train"),
+                          tables.degradation_table(degraded_eval).assign(side="evaluation")], ignore_index=True)
 run.write_table(degradations, "track2_degradations", sources=["sr_train", "sr_eval"],
                 caption="Track-2 (mild) inputs of Table 3.2: the synthetic generator's parameters per image "
-                        "(or the real input files).", protocol={"seed": seed})
+                        "(or the real input files).", protocol={"seed": seed, "shift_factor": shift_factor})
+run.write_table(shifts, "track2_shifts", sources=["sr_eval"],
+                caption="Misalignment of the track-2 evaluation inputs in x4 LR pixels: drawn by the synthetic "
+                        "generator (NaN for real inputs) and estimated by the registration (opposite sign).",
+                protocol={"seed": seed, "shift_factor": shift_factor})
 for claim, verdict in claims32.items():
     print(f"{claim}: {verdict}")
+display(Markdown(registration_note))
 table32
 
 # %% [markdown]
 # ## x4 crops: bicubic, EDSR+, EMBSR (as Fig 3.5, on the evaluation images)
+#
+# The value under each output is the PSNR of the crop shown (RGB, against the same HR crop); the caption
+# gives the whole-image PSNR of the table.
 
 # %%
-pairs4 = ex.bicubic_eval_pairs(data, 4, rounding=settings.rounding, degradation=ex.DIV2K_LR_DEGRADATION[4])
+pairs4 = ev.bicubic_eval_pairs(data, 4, rounding=settings.rounding, degradation=ev.DIV2K_LR_DEGRADATION[4])
 shown = ["Bicubic", "EDSR+" if settings.self_ensemble else "EDSR", "EMBSR"]
-rows = ex.figure_rows(pairs4, outputs, per_image[per_image["scale"] == 4], shown, figure_images,
-                      input_label="x4 input")
-fig = ex.comparison_figure(rows, crop_px=figure_crop_px)
-caption = ("x4 super-resolution of evaluation images (centred HR crops): "
-           + ex.psnr_summary(per_image[per_image["scale"] == 4], shown, figure_images))
+rows = srfig.figure_rows(pairs4, outputs, shown, figure_images, input_label="x4 input", crop_px=figure_crop_px)
+fig = srfig.comparison_figure(rows, crop_px=figure_crop_px)
+caption = ("x4 super-resolution of evaluation images (centred HR crops; under each output the PSNR of the crop "
+           "shown). Whole-image PSNR: " + srfig.psnr_summary(per_image[per_image["scale"] == 4], shown, figure_images))
 run.write_figure(fig, "fig_x4_crops", sources=["sr_train", "sr_eval"], caption=caption,
-                 protocol={**ex.DIV2K_CONVENTION.as_dict(), "crop_px": figure_crop_px})
+                 protocol={**ev.DIV2K_CONVENTION.as_dict(), "crop_px": figure_crop_px,
+                           "panel_values": srfig.CROP_PSNR_PROTOCOL})
 
 # %% [markdown]
-# ## Modules and the chains for `graspsr upscale`
+# ## Modules, learning curves and the chains for `graspsr upscale`
 #
-# Every trained module with its fingerprint, and whether this run trained it or found it in the cache.
-# The EMBSR chains are registered for `graspsr upscale IMAGE --scale N`; when their weights are small
-# they are also written beside these results (`embsr_weights/`).
+# Every trained module with its fingerprint, whether this run trained it or found it in the cache, and
+# whether its validation PSNR (on images held apart from the training side, never the evaluation images
+# or Set5) had converged: `val_gain_last_quarter_db` is its gain over the last quarter of the training.
+# The learning curves draw that validation PSNR against the iterations. The EMBSR chains are registered
+# for `graspsr upscale IMAGE --scale N`; when their weights are small they are also written beside these
+# results (`embsr_weights/`).
 
 # %%
-roles = {**{n: ("long training" if "seq" not in n else "sequential re-training") for n in models.track1},
-         **{f"edsr_x{s}": "baseline" for s in models.edsr}, **{f"srcnn_x{s}": "baseline" for s in models.srcnn},
-         **{f"vdsr_x{s}": "baseline" for s in models.vdsr}, **{n: "Table 3.2" for n in denoisers}}
+roles = {**{n: ("EMBSR long training, x2 modules" if "seq" not in n else "EMBSR sequential re-training, x2 modules")
+            for n in models.track1},
+         **{f"edsr_x{s}": f"baseline x{s}" for s in models.edsr}, **{f"srcnn_x{s}": f"baseline x{s}" for s in models.srcnn},
+         **{f"vdsr_x{s}": f"baseline x{s}" for s in models.vdsr}, **{n: "Table 3.2 (x4 domain)" for n in denoisers}}
 named = {**models.track1, **{f"edsr_x{s}": m for s, m in models.edsr.items()},
          **{f"srcnn_x{s}": m for s, m in models.srcnn.items()}, **{f"vdsr_x{s}": m for s, m in models.vdsr.items()},
          **denoisers}
-modules = ex.module_table(named, cached_before, roles)
-run.write_table(modules, "modules", sources=["sr_train"], caption="Trained modules: size, training, fingerprint, origin.",
+modules = tables.module_table(named, cached_before, roles)
+run.write_table(modules, "modules", sources=["sr_train"],
+                caption="Trained modules: size, training, convergence of the validation PSNR, fingerprint, origin.",
                 protocol=recorded)
+curves = srfig.curve_panels(named, roles)
+if any(points for panel in curves.values() for _, points in panel):
+    run.write_figure(srfig.learning_curves_figure(curves), "fig_learning_curves", sources=["sr_train"],
+                     caption="Validation PSNR (dB, held-apart training-side images) against training iterations, "
+                             "one line per module, one panel per role and scale.", protocol=recorded)
+else:
+    run.record_not_run("fig_learning_curves", kind="figure", caption="Learning curves of the trained modules.",
+                       reason="no module recorded a validation curve")
 weights_mb = sum((m.path / "weights.pt").stat().st_size for c in chains.values() for _, m in c.modules
                  if m.path is not None) / 2**20
 exported = []

@@ -28,6 +28,11 @@
 # * EDSR on tracks 2 and 3 is the x4 EDSR of `04_div2k_sr`, trained on bicubic inputs, as in Figs 3.6
 #   and 3.7. Track 2/3 outputs are scored after registering each to HR by a sub-pixel translation
 #   (their inputs are not aligned with HR); the unregistered PSNR is given beside it.
+# * Tables 3.3-3.5 put the thesis's values (`thesis_*`, DIV2K test set) and ours (`ours_*`, on the images
+#   named in `ours_data`) in separate columns; the thesis's team entry "Ours" is the EMBSR row. EMBSR on
+#   tracks 2 and 3 is run twice: on the raw inputs (as submitted to the challenge) and on the inputs
+#   registered to the x4 bicubic downscale of HR first (an oracle that uses the ground truth).
+# * Verdicts follow the noise rule of `graspsr_lib/sr/verdicts.py` (printed with every verdict table).
 # * Runtimes are seconds per image on this machine; the thesis's are the challenge's (GPU) and are not
 #   comparable.
 
@@ -64,6 +69,7 @@ overlap: int = 16  # tile overlap in LR pixels [>= 0]
 threads: int = 0  # torch CPU threads (0 keeps torch's default) [>= 0]
 device: str = "auto"  # auto, cpu or cuda
 figure_crop_px: int = 128  # side of the HR crops in the figures [>= 1]
+shift_factor: float = 1.0  # misalignment range of the synthetic track-2/3 inputs relative to the default (+-1 x4 LR px); > 1 is harder, registration searches up to 8 LR px [> 0]
 
 # %%
 import atexit
@@ -73,10 +79,15 @@ from pathlib import Path
 
 import pandas as pd
 import torch
+from IPython.display import Markdown, display
 
 from graspsr_lib import paths
 from graspsr_lib.report.run import open_run
+from graspsr_lib.sr import evaluation as ev
 from graspsr_lib.sr import experiments as ex
+from graspsr_lib.sr import figures as srfig
+from graspsr_lib.sr import findings, tables
+from graspsr_lib.sr import verdicts as vd
 from graspsr_lib.sr.embsr import DEGRADED_TRACKS, embsr_chain, train_track
 
 run = open_run("05_ntire2018_tracks", output_dir, profile)
@@ -110,7 +121,10 @@ common = {"cache_root": cache_root, "progress": True, "device": device_name}
 recorded = {"settings": settings.as_dict(), "data": data.description, "dry_run": dry_run, "device": device_name}
 figure_images = data.evaluation.names[:2]
 edsr_name = "EDSR+" if settings.self_ensemble else "EDSR"
+judged = {vd.NOISE_RULE_KEY: vd.NOISE_RULE}
+crop_protocol = {**ev.DIV2K_CONVENTION.as_dict(), "crop_px": figure_crop_px, "panel_values": srfig.CROP_PSNR_PROTOCOL}
 print(data.description)
+print(f"Noise rule of every verdict below: {vd.NOISE_RULE}")
 
 # %% [markdown]
 # ## Track-1 modules and EDSR (from `04_div2k_sr` through the cache)
@@ -125,29 +139,33 @@ shown = ["Bicubic", edsr_name, "EMBSR"]
 # ## Table 3.3 and Fig 3.5: track 1, x8 bicubic
 
 # %%
-pairs8 = ex.bicubic_eval_pairs(data, 8, rounding=settings.rounding, degradation=ex.DIV2K_LR_DEGRADATION[8])
+pairs8 = ev.bicubic_eval_pairs(data, 8, rounding=settings.rounding, degradation=ev.DIV2K_LR_DEGRADATION[8])
 embsr8 = embsr_chain(models.track1, 8, self_ensemble=settings.self_ensemble,
                      sequential_retraining=settings.sequential_retraining)
-methods8 = [ex.bicubic_method(8), ex.module_method(edsr_name, models.edsr[8], settings,
+methods8 = [ev.bicubic_method(8), ev.module_method(edsr_name, models.edsr[8], settings,
                                                    self_ensemble=settings.self_ensemble, device=device_name),
-            ex.chain_method("EMBSR", embsr8, settings, device=device_name)]
+            ev.chain_method("EMBSR", embsr8, settings, device=device_name)]
 outputs8 = {}
-per8 = ex.evaluate(methods8, pairs8, ex.DIV2K_CONVENTION, outputs=outputs8, keep=figure_images)
-means8 = ex.summarise(per8, ["method"])
-where8 = f"{data.description}; x8 inputs: {pairs8[0].lr_source}"
-table33 = ex.ntire_table("table_3_3", means8, evaluated_on=where8)
-claims33 = {f"EMBSR > {edsr_name} on track 1": ex.ordering_verdict("EMBSR", edsr_name, means8),
-            "EMBSR > Bicubic on track 1": ex.ordering_verdict("EMBSR", "Bicubic", means8)}
+per8 = ev.evaluate(methods8, pairs8, ev.DIV2K_CONVENTION, outputs=outputs8, keep=figure_images)
+means8 = ev.summarise(per8, ["method"])
+where8 = f"{len(pairs8)} image{'s' if len(pairs8) != 1 else ''}: {data.description}; x8 inputs: {pairs8[0].lr_source}"
+table33 = tables.ntire_table("table_3_3", means8, ours_data=where8)
+untestable8 = vd.untestable_methods(methods8)
+claims33 = {f"EMBSR > {edsr_name} on track 1": vd.paired_verdict("EMBSR", edsr_name, per8, untestable=untestable8),
+            "EMBSR > Bicubic on track 1": vd.paired_verdict("EMBSR", "Bicubic", per8, untestable=untestable8)}
 run.write_table(table33, "table_3_3_track1", thesis_ref="Table 3.3", sources=["sr_train", "sr_eval"],
-                caption="NTIRE 2018 track 1 (x8 bicubic): the thesis's rows as reported (DIV2K test set) and ours "
-                        f"({where8}), DIV2K convention; our runtime is seconds per image on {device_name}.",
-                protocol={**ex.DIV2K_CONVENTION.as_dict(), **recorded}, verdicts=claims33)
-run.write_figure(ex.comparison_figure(ex.figure_rows(pairs8, outputs8, per8, shown, figure_images, input_label="x8 input"),
-                                     crop_px=figure_crop_px),
+                caption="NTIRE 2018 track 1 (x8 bicubic): the thesis's values as reported (thesis_*, DIV2K test set) "
+                        f"and ours (ours_*, {where8}), DIV2K convention; our runtime is seconds per image on "
+                        f"{device_name}.",
+                protocol={**ev.DIV2K_CONVENTION.as_dict(), **judged, **recorded}, verdicts=vd.with_rule(claims33))
+run.write_figure(srfig.comparison_figure(srfig.figure_rows(pairs8, outputs8, shown, figure_images, input_label="x8 input",
+                                                           crop_px=figure_crop_px), crop_px=figure_crop_px),
                  "fig_3_5_track1", thesis_ref="Fig 3.5", sources=["sr_train", "sr_eval"],
-                 caption="Track 1 (x8 bicubic), centred HR crops of the evaluation images: "
-                         + ex.psnr_summary(per8, shown, figure_images),
-                 protocol={**ex.DIV2K_CONVENTION.as_dict(), "crop_px": figure_crop_px})
+                 caption="Track 1 (x8 bicubic), centred HR crops of the evaluation images; under each output the PSNR "
+                         "of the crop shown. Whole-image PSNR: " + srfig.psnr_summary(per8, shown, figure_images),
+                 protocol=crop_protocol)
+for claim, verdict in claims33.items():
+    print(f"{claim}: {verdict}")
 table33
 
 # %% [markdown]
@@ -156,70 +174,119 @@ table33
 # %%
 track_modules = {}
 track_tables = {}
+track_eval_inputs = {}
 degradation_frames = []
 for track, table_name, fig_name, thesis_ref, thesis_fig in (
         ("mild", "table_3_4_track2", "fig_3_6_track2", "Table 3.4", "Fig 3.6"),
         ("difficult", "table_3_5_track3", "fig_3_7_track3", "Table 3.5", "Fig 3.7")):
-    degraded_train = ex.track_inputs(data, track, side="train", seed=seed)
-    degraded_eval = ex.track_inputs(data, track, side="evaluation", seed=seed)
-    degradation_frames += [ex.degradation_table(degraded_train).assign(track=track, side="train"),
-                           ex.degradation_table(degraded_eval).assign(track=track, side="evaluation")]
+    degraded_train = ex.track_inputs(data, track, side="train", seed=seed, shift_factor=shift_factor)
+    degraded_eval = ex.track_inputs(data, track, side="evaluation", seed=seed, shift_factor=shift_factor)
+    track_eval_inputs[track] = degraded_eval
+    degradation_frames += [tables.degradation_table(degraded_train).assign(track=track, side="train"),
+                           tables.degradation_table(degraded_eval).assign(track=track, side="evaluation")]
     modules = train_track(degraded_train, data.train, models.track1, settings.embsr_config(), **common)
     track_modules.update(modules)
     known.update({m.fingerprint: m for m in modules.values()})
     chain = embsr_chain(modules, track, self_ensemble=settings.self_ensemble)
-    pairs = ex.track_eval_pairs(degraded_eval, data)
-    methods = [ex.bicubic_method(4), ex.module_method(edsr_name, models.edsr[4], settings,
+    pairs = ev.track_eval_pairs(degraded_eval, data)
+    registered_pairs = ev.track_eval_pairs(degraded_eval, data, registered_input=True, rounding=settings.rounding)
+    methods = [ev.bicubic_method(4), ev.module_method(edsr_name, models.edsr[4], settings,
                                                       self_ensemble=settings.self_ensemble, device=device_name),
-               ex.chain_method("EMBSR", chain, settings, device=device_name)]
+               ev.chain_method("EMBSR", chain, settings, device=device_name)]
+    oracle = ev.chain_method(ev.REGISTERED_INPUT_EMBSR, chain, settings, device=device_name)
     outputs = {}
-    per_image = ex.evaluate(methods, pairs, ex.DIV2K_CONVENTION, register_to_hr=True, outputs=outputs,
-                            keep=figure_images)
-    means = ex.summarise(per_image, ["method"])
-    where = f"{data.description}; {degraded_eval.kind} {track} x4 inputs"
+    per_image = pd.concat([
+        ev.evaluate(methods, pairs, ev.DIV2K_CONVENTION, register_to_hr=True, outputs=outputs, keep=figure_images),
+        ev.evaluate([oracle], registered_pairs, ev.DIV2K_CONVENTION, register_to_hr=True)], ignore_index=True)
+    means = ev.summarise(per_image, ["method"])
+    where = f"{len(pairs)} image{'s' if len(pairs) != 1 else ''}: {data.description}; {degraded_eval.kind} {track} x4 inputs (shift_factor {shift_factor:g})"
     thesis_key = {"mild": "table_3_4", "difficult": "table_3_5"}[track]
-    claims = {f"EMBSR > {edsr_name} on the {track} track": ex.ordering_verdict("EMBSR", edsr_name, means),
-              f"EMBSR > Bicubic on the {track} track": ex.ordering_verdict("EMBSR", "Bicubic", means)}
+    untestable = vd.untestable_methods([*methods, oracle])
+    claims = {f"EMBSR > {edsr_name} on the {track} track": vd.paired_verdict("EMBSR", edsr_name, per_image,
+                                                                             untestable=untestable),
+              f"EMBSR > Bicubic on the {track} track": vd.paired_verdict("EMBSR", "Bicubic", per_image,
+                                                                         untestable=untestable)}
+    note = findings.misalignment_note(means, registered_input=ev.REGISTERED_INPUT_EMBSR)
     track_tables[track] = run.write_table(
-        ex.ntire_table(thesis_key, means, evaluated_on=where), table_name,
+        tables.ntire_table(thesis_key, means, ours_data=where), table_name,
         thesis_ref=thesis_ref, sources=["sr_train", "sr_eval"],
-        caption=f"NTIRE 2018 track {2 if track == 'mild' else 3} ({track}, x4): the thesis's rows as reported (DIV2K test set) and "
-                f"ours ({where}); our PSNR and SSIM after registering each output to HR by a translation "
-                "(DIV2K convention), the unregistered PSNR beside.",
-        protocol={**ex.DIV2K_CONVENTION.as_dict(), "registered_to_hr": "translation, sub-pixel", **recorded},
-        verdicts=claims)
-    run.write_figure(ex.comparison_figure(ex.figure_rows(pairs, outputs, per_image, shown, figure_images,
-                                                         input_label=f"{track} x4 input"), crop_px=figure_crop_px),
+        caption=f"NTIRE 2018 track {2 if track == 'mild' else 3} ({track}, x4): the thesis's values as reported "
+                f"(thesis_*, DIV2K test set) and ours (ours_*, {where}); our PSNR and SSIM after registering each "
+                "output to HR by a translation (DIV2K convention), the unregistered PSNR beside; EMBSR on the raw "
+                "inputs and on the inputs registered to the x4 bicubic of HR first (oracle).",
+        protocol={**ev.DIV2K_CONVENTION.as_dict(), "registered_to_hr": "translation, sub-pixel",
+                  "unregistered_vs_registered": note, **judged, **recorded},
+        verdicts=vd.with_rule(claims))
+    for claim, verdict in claims.items():
+        print(f"{claim}: {verdict}")
+    display(Markdown(f"**Track {track}.** {note}"))
+    run.write_figure(srfig.comparison_figure(srfig.figure_rows(pairs, outputs, shown, figure_images,
+                                                               input_label=f"{track} x4 input", crop_px=figure_crop_px),
+                                             crop_px=figure_crop_px),
                      fig_name, thesis_ref=thesis_fig, sources=["sr_train", "sr_eval"],
-                     caption=f"Track {track} (x4), centred HR crops, PSNR after registration to HR: "
-                             + ex.psnr_summary(per_image, shown, figure_images),
-                     protocol={**ex.DIV2K_CONVENTION.as_dict(), "crop_px": figure_crop_px})
+                     caption=f"Track {track} (x4), centred HR crops of the outputs registered to HR (as scored); under "
+                             "each output the PSNR of the crop shown. Whole-image PSNR after registration: "
+                             + srfig.psnr_summary(per_image, shown, figure_images),
+                     protocol=crop_protocol)
 track_tables["mild"]
 
 # %%
 track_tables["difficult"]
 
 # %% [markdown]
+# ## Fig 1.3: the inputs of the three tracks beside HR
+#
+# As the thesis's Fig 1.3: an HR crop of an evaluation image beside the same region of its x8 bicubic
+# input (track 1), its mild x4 input (track 2) and its difficult x4 input (track 3), each shown with its
+# own pixels enlarged.
+
+# %%
+fig13_rows = []
+for pair in pairs8[:len(figure_images)]:
+    inputs = [("x8 bicubic (track 1)", pair.lr)] + [
+        (f"{track} x4 (track {2 if track == 'mild' else 3})", track_eval_inputs[track].inputs[pair.name])
+        for track in DEGRADED_TRACKS]
+    fig13_rows.append((pair.name, data.evaluation.images[pair.name], inputs))
+run.write_figure(srfig.input_crops_figure(fig13_rows, crop_px=2 * figure_crop_px), "fig_1_3_inputs",
+                 thesis_ref="Fig 1.3", sources=["sr_eval"],
+                 caption="HR crops of evaluation images beside the same region of the x8 bicubic input (track 1) and "
+                         f"of the {track_eval_inputs['mild'].kind} mild and difficult x4 inputs (tracks 2 and 3).",
+                 protocol={"crop_px": 2 * figure_crop_px, "shift_factor": shift_factor})
+
+# %% [markdown]
 # ## Inputs, modules and what came from the cache
 #
-# The synthetic generator's parameters per image, and every module with its origin: `cache` means it
-# was trained before (by `04_div2k_sr` for the track-1 modules, EDSR and the track-2 DnResNet) and only
-# loaded here.
+# The synthetic generator's parameters per image, and every module with its origin (`cache` means it
+# was trained before, by `04_div2k_sr` for the track-1 modules, EDSR and the track-2 DnResNet, and only
+# loaded here) and whether its validation PSNR had converged (`val_gain_last_quarter_db`); the learning
+# curves draw that validation PSNR against the iterations.
 
 # %%
 run.write_table(pd.concat(degradation_frames, ignore_index=True), "track_degradations", sources=["sr_train", "sr_eval"],
                 caption="Track 2 and 3 inputs: the synthetic generator's parameters per image (or the real files).",
-                protocol={"seed": seed, "tracks": list(DEGRADED_TRACKS)})
+                protocol={"seed": seed, "shift_factor": shift_factor, "tracks": list(DEGRADED_TRACKS)})
 named = {**models.track1, **{f"edsr_x{s}": models.edsr[s] for s in (4, 8)}, **track_modules}
 roles = {n: ("recycled (fine-tuned)" if m.parent_fingerprint else "long training") for n, m in named.items()}
 roles.update({"edsr_x4": "baseline", "edsr_x8": "baseline"})
-modules_table = ex.module_table(named, cached_before, roles)
+modules_table = tables.module_table(named, cached_before, roles)
+track_of = {n: track for track in DEGRADED_TRACKS for n in track_modules if n.endswith(f"_{track}")}
+curve_roles = {n: (f"{track_of[n]} track modules" if n in track_of else "track 1, x2 modules" if n in models.track1
+                   else f"EDSR baseline x{named[n].config.scale}") for n in named}
+curves = srfig.curve_panels(named, curve_roles)
+if any(points for panel in curves.values() for _, points in panel):
+    run.write_figure(srfig.learning_curves_figure(curves), "fig_learning_curves", sources=["sr_train"],
+                     caption="Validation PSNR (dB, held-apart training-side images) against training iterations, "
+                             "one line per module, one panel per role and scale.", protocol=recorded)
+else:
+    run.record_not_run("fig_learning_curves", kind="figure", caption="Learning curves of the modules of Fig 3.1.",
+                       reason="no module recorded a validation curve")
 from_04 = [n for n in [*models.track1, "edsr_x4", "edsr_x8", "dn_mild"] if n in named]
 retrained = modules_table[modules_table["module"].isin(from_04) & (modules_table["origin"] != "cache")]["module"]
 reuse = ("all of 04_div2k_sr's modules came from the cache" if retrained.empty else
          f"trained here (not found in the cache): {', '.join(retrained)}")
 run.write_table(modules_table, "modules", sources=["sr_train"], protocol=recorded,
-                caption="Modules of Fig 3.1 used here: five long trainings, four recycled; origin cache or this run.",
+                caption="Modules of Fig 3.1 used here: five long trainings, four recycled; convergence of the validation "
+                        "PSNR; origin cache or this run.",
                 verdicts={"reuses the modules of 04_div2k_sr": reuse,
                           "5 long trainings and 4 recycled modules": (
                               f"{sum(1 for n in named if n in ('sr8to4', 'sr4to2', 'sr2to1', 'dn_mild', 'dn_difficult'))}"

@@ -10,7 +10,9 @@ import pandas as pd
 import pytest
 from PIL import Image
 
+from graspsr_lib.sr import evaluation as ev
 from graspsr_lib.sr import experiments as ex
+from graspsr_lib.sr import tables
 from graspsr_lib.sr.embedded import EMBEDDED_PHOTOS, load_embedded
 from graspsr_lib.sr.embsr import ImageSet
 from graspsr_lib.sr.metrics import psnr, quantize_8bit, rgb_to_y
@@ -52,26 +54,26 @@ def test_div2k_layout_is_used_when_present(tmp_path: Path) -> None:
             Image.fromarray(np.full((40, 48, 3), i % 250, np.uint8)).save(folder / f"{i:04d}.png")
     data = ex.load_sr_data(tmp_path, n_train=0, n_eval=10, seed=0)
     assert data.kind == "real" and data.train.names == ["0001", "0002"] and data.evaluation.names == ["0801"]
-    assert ex.bicubic_eval_pairs(data, 4, degradation="bicubic_x4")[0].lr_source.startswith("MATLAB bicubic")
+    assert ev.bicubic_eval_pairs(data, 4, degradation="bicubic_x4")[0].lr_source.startswith("MATLAB bicubic")
     lr_folder = tmp_path / "DIV2K_valid_LR_bicubic" / "X4"
     lr_folder.mkdir(parents=True)
     Image.fromarray(np.zeros((9, 12, 3), np.uint8)).save(lr_folder / "0801x4.png")
     with pytest.raises(ValueError, match=r"HR image .*0801\.png .* and LR image .*0801x4\.png .* expected an LR image of 12x10"):
-        ex.bicubic_eval_pairs(data, 4, degradation="bicubic_x4")
+        ev.bicubic_eval_pairs(data, 4, degradation="bicubic_x4")
 
 
 def test_sizes_not_divisible_by_the_scale_are_cropped_to_a_multiple_keeping_the_top_left() -> None:
     hr = load_embedded("astronaut")[:101, :99]
     lr = bicubic_downscale(hr, 4)
     assert lr.shape == (25, 24, 3)
-    cropped = ex.check_pair(hr, lr, 4, hr_name="hr.png", lr_name="lr.png")
+    cropped = ev.check_pair(hr, lr, 4, hr_name="hr.png", lr_name="lr.png")
     assert np.array_equal(cropped, hr[:100, :96])
     with pytest.raises(ValueError, match=r"HR image hr\.png \(99x101 px, cropped to 96x100\) and LR image lr\.png "
                                          r"\(24x24 px\) do not match at x4: expected an LR image of 24x25 px"):
-        ex.check_pair(hr, lr[:24], 4, hr_name="hr.png", lr_name="lr.png")
+        ev.check_pair(hr, lr[:24], 4, hr_name="hr.png", lr_name="lr.png")
     data = ex.SRData("embedded", "test", None, ImageSet.from_images({"x": hr}), ImageSet.from_images({"x": hr}),
                      {"x": Path("x.png")}, {"x": Path("x.png")})
-    pair = ex.bicubic_eval_pairs(data, 8)[0]
+    pair = ev.bicubic_eval_pairs(data, 8)[0]
     assert pair.hr.shape == (96, 96, 3) and pair.lr.shape == (12, 12, 3)
 
 
@@ -79,68 +81,72 @@ def test_protocols_score_as_stated() -> None:
     rng = np.random.default_rng(0)
     hr = rng.integers(0, 256, (40, 40, 3), dtype=np.uint8)
     sr = np.clip(hr.astype(int) + rng.integers(-3, 4, hr.shape), 0, 255).astype(np.uint8)
-    assert ex.DIV2K_CONVENTION.shave(4) == 10 and ex.BENCHMARK_CONVENTION.shave(4) == 4
-    value, _ = ex.score(sr, hr, scale=4, protocol=ex.DIV2K_CONVENTION)
+    assert ev.DIV2K_CONVENTION.shave(4) == 10 and ev.BENCHMARK_CONVENTION.shave(4) == 4
+    value, _ = ev.score(sr, hr, scale=4, protocol=ev.DIV2K_CONVENTION)
     assert value == psnr(sr, hr, channel="rgb", shave=10)
-    value, _ = ex.score(sr, hr, scale=2, protocol=ex.BENCHMARK_CONVENTION)
+    value, _ = ev.score(sr, hr, scale=2, protocol=ev.BENCHMARK_CONVENTION)
     y = lambda image: quantize_8bit(rgb_to_y(image))  # noqa: E731
     assert value == psnr(y(sr), y(hr), channel="y", shave=2)
-    assert ex.score(hr, hr, scale=2, protocol=ex.DIV2K_CONVENTION)[0] == math.inf
+    assert ev.score(hr, hr, scale=2, protocol=ev.DIV2K_CONVENTION)[0] == math.inf
 
 
 def test_registration_before_scoring_removes_a_translation() -> None:
     hr = load_embedded("coffee")[:96, :96]
     shifted = SRMethodShift(hr)
-    pair = ex.EvalPair("coffee", hr, hr[::4, ::4], 4, "hr", "lr")
-    rows = ex.evaluate([shifted], [pair], ex.DIV2K_CONVENTION, register_to_hr=True)
+    pair = ev.EvalPair("coffee", hr, hr[::4, ::4], 4, "hr", "lr")
+    rows = ev.evaluate([shifted], [pair], ev.DIV2K_CONVENTION, register_to_hr=True)
     row = rows.iloc[0]
     assert row.psnr_db > row.psnr_unregistered_db + 10
     assert (row.shift_y_px, row.shift_x_px) == pytest.approx((-2.0, 1.0), abs=0.05)
 
 
-def SRMethodShift(hr: np.ndarray) -> ex.SRMethod:  # noqa: N802  (a method factory, named like the class)
+def SRMethodShift(hr: np.ndarray) -> ev.SRMethod:  # noqa: N802  (a method factory, named like the class)
     moved = np.roll(np.roll(hr, 2, axis=0), -1, axis=1)
-    return ex.SRMethod("shifted HR", 4, lambda lr: moved)
+    return ev.SRMethod("shifted HR", 4, lambda lr: moved)
 
 
 def test_benchmark_table_is_not_run_when_the_set_is_absent(tmp_path: Path) -> None:
     names = ["Bicubic", "EDSR"]
     for root in (None, tmp_path / "Set5"):
-        means, per_image = ex.benchmark_results(root, lambda s: [ex.bicubic_method(s)], (2, 4), names)
+        means, per_image = ev.benchmark_results(root, lambda s: [ev.bicubic_method(s)], (2, 4), names)
         assert per_image.empty and len(means) == 4
         assert means["psnr_db"].isna().all() and means["note"].str.startswith("not run").all()
 
 
 def test_benchmark_table_on_the_reference_set5(sr_reference: Path) -> None:
-    means, per_image = ex.benchmark_results(sr_reference / "Set5", lambda s: [ex.bicubic_method(s)], (2,), ["Bicubic"])
+    means, per_image = ev.benchmark_results(sr_reference / "Set5", lambda s: [ev.bicubic_method(s)], (2,), ["Bicubic"])
     assert len(per_image) == 5 and set(per_image["shave"]) == {2} and set(per_image["channel"]) == {"y"}
     assert means.loc[0, "psnr_db"] == pytest.approx(33.65, abs=0.02)
-    classic = ex.bicubic_classic_rows(ex.benchmark_eval_pairs(sr_reference / "Set5", 2))
+    classic = ev.bicubic_classic_rows(ev.benchmark_eval_pairs(sr_reference / "Set5", 2))
     assert classic.loc[0, "psnr_db"] == pytest.approx(classic.loc[0, "published_psnr_db"], abs=0.005)
 
 
 def test_table_3_1_puts_the_thesis_edsr_column_beside_edsr_plus() -> None:
     ours = pd.DataFrame({"scale": [2, 2, 2, 2], "method": ["Bicubic", "EDSR", "EDSR+", "EMBSR"],
                          "psnr_db": [30.0, 31.0, 31.1, 31.2], "ssim": [0.9] * 4, "images": [3] * 4})
-    table = ex.table_3_1(ours).set_index(["scale", "method"])
+    table = tables.table_3_1(ours).set_index(["scale", "method"])
     assert table.loc[(2, "EDSR+"), "psnr_db_thesis"] == 35.12
     assert math.isnan(table.loc[(2, "EDSR"), "psnr_db_thesis"])
     assert table.loc[(8, "SRCNN"), "psnr_db_thesis"] != table.loc[(8, "SRCNN"), "psnr_db_thesis"]
-    assert ex.beats_bicubic_verdict(ours) == "holds for all 3 (method, scale) cells"
-    worse = ours.assign(psnr_db=[30.0, 29.5, 31.1, 31.2])
-    assert ex.beats_bicubic_verdict(worse) == "does not hold for EDSR x2 (-0.500 dB) of 3"
-    assert ex.ordering_verdict("EMBSR", "EDSR+", ours).startswith("holds: EMBSR 31.200 > EDSR+ 31.100")
-    assert ex.ordering_verdict("EDSR", "EMBSR", ours).startswith("does not hold")
-    assert ex.ordering_verdict("EDSR-PP", "EDSR", ours).startswith("not run")
 
 
-def test_ntire_table_shows_the_thesis_rows_as_reported_then_ours() -> None:
-    ours = pd.DataFrame({"method": ["Bicubic", "EMBSR"], "psnr_db": [20.0, 21.0], "ssim": [0.5, 0.6],
-                         "runtime_s": [0.1, 2.0], "images": [2, 2]})
-    table = ex.ntire_table("table_3_3", ours, evaluated_on="embedded photographs, synthetic x8")
-    assert list(table["source"]).count("ours") == 2 and len(table) == 11
-    assert table.loc[8, "psnr_db"] == 25.331 and table.loc[8, "runtime_s"] == 2.52
-    assert set(table.loc[9:, "evaluated_on"]) == {"embedded photographs, synthetic x8"}
+def test_ntire_table_keeps_the_thesis_values_and_ours_in_separate_columns() -> None:
+    ours = pd.DataFrame({"method": ["Bicubic", "EMBSR", "EMBSR (registered input, oracle)"],
+                         "psnr_db": [20.0, 21.0, 21.5], "ssim": [0.5, 0.6, 0.61], "runtime_s": [0.1, 2.0, 2.1],
+                         "images": [2, 2, 2]})
+    table = tables.ntire_table("table_3_3", ours, ours_data="2 images: embedded photographs, synthetic x8")
+    assert "psnr_db" not in table.columns and {"thesis_psnr_db", "ours_psnr_db"} <= set(table.columns)
+    assert len(table) == 11 and list(table["method"][:9]) == [f"{n} method" for n in
+                                                           ("1st", "2nd", "3rd", "4th", "5th", "6th", "7th", "8th")] + ["EMBSR"]
+    rows = table.set_index("method")
+    assert (rows.loc["EMBSR", "thesis_psnr_db"], rows.loc["EMBSR", "ours_psnr_db"]) == (25.331, 21.0)
+    assert rows.loc["EMBSR", "thesis_runtime_s"] == 2.52 and rows.loc["EMBSR", "thesis_rank"] == 9
+    assert math.isnan(rows.loc["Bicubic", "thesis_psnr_db"]) and math.isnan(rows.loc["1st method", "ours_psnr_db"])
+    assert rows.loc["Bicubic", "ours_data"].startswith("2 images") and rows.loc["Bicubic", "thesis_data"] == ""
+    assert rows.loc["1st method", "thesis_data"] == tables.NTIRE_THESIS_DATA and rows.loc["1st method", "ours_data"] == ""
+    track2 = tables.ntire_table("table_3_4", ours.assign(psnr_unregistered_db=[19.0, 18.5, 21.4]), ours_data="x")
+    assert "thesis_runtime_s" not in track2.columns and "ours_psnr_unregistered_db" in track2.columns
+    assert list(track2["method"]) == ["1st method", "EMBSR", "3rd method", "Bicubic", "EMBSR (registered input, oracle)"]
 
 
 def test_settings_schedule_budgets_and_dry_run() -> None:
@@ -169,8 +175,8 @@ def test_training_cost_counts_recycled_modules_with_their_parents() -> None:
 
     parent, child, other = module("p", 100), module("c", 10, "p"), module("o", 50)
     known = {m.fingerprint: m for m in (parent, child, other)}
-    assert ex.training_cost([child, other], known) == (160, 160.0)
-    assert ex.training_cost([child, parent], known) == (110, 110.0)
+    assert tables.training_cost([child, other], known) == (160, 160.0)
+    assert tables.training_cost([child, parent], known) == (110, 110.0)
 
 
 def test_single_networks_get_the_bicubic_residual_only_when_their_builder_takes_it(
