@@ -41,7 +41,9 @@ reference_dir: str = ""  # folder of real reference subsets (set by the runner; 
 dry_run: bool = False  # one iteration per training and one small image per table (set by the runner)
 seed: int = 0  # seed of the split, the patches, the weights and the synthetic degradations [>= 0]
 n_train_images: int = 0  # training HR images (0 takes every image of the training side) [>= 0]
-n_eval_images: int = 3  # evaluation HR images (DIV2K from 0801; the thesis used 10) [>= 1]
+n_eval_images: int = 5  # evaluation HR images (DIV2K from 0801; the thesis used 10) [>= 1]
+n_validation_images: int = 2  # training-side images held apart to measure convergence (never evaluated on) [>= 0]
+grey_training: bool = True  # the grey embedded photographs join the training side (embedded data only)
 sr_blocks: int = 4  # residual blocks of EDSR-PP and EDSR (thesis 32) [>= 1]
 sr_width: int = 24  # feature channels of EDSR-PP and EDSR (thesis 256) [>= 1]
 sr_res_scale: float = 1.0  # residual scaling of EDSR-PP and EDSR (thesis 0.1) [> 0]
@@ -56,20 +58,24 @@ vdsr_width: int = 24  # feature channels of VDSR (published 64) [>= 1]
 srcnn_channels: list = [64, 32]  # hidden channels of SRCNN 9-1-5 (published 64 and 32) [each >= 1]
 batch_size: int = 8  # patches per batch (thesis 16) [>= 1]
 patch: int = 32  # LR input patch of each module in pixels (thesis 48; SRCNN and VDSR use twice this at HR) [>= 4]
-iterations: int = 300  # batches of each long training (thesis 300 epochs of 1000 batches) [>= 1]
+x8_patch: int = 16  # LR input patch of the single-network EDSR x8 (HR 128 px, as EDSR x4 at patch 32) [>= 4]
+iterations: int = 3000  # batches of each long training (thesis 300 epochs of 1000 batches) [>= 1]
 lr: float = 0.001  # Adam learning rate (thesis 1e-4) [> 0]
 lr_step_fraction: float = 0.6666666666666666  # fraction of a long training after which the rate drops (thesis 1/3) [0, 1]
 lr_decay: float = 0.1  # factor of that drop (thesis 0.1) [> 0, <= 1]
-fine_tune_iterations: int = 100  # batches of each re-training of a recycled module (thesis 100 epochs) [>= 0]
+fine_tune_iterations: int = 500  # batches of each re-training of a recycled module (thesis 100 epochs) [>= 0]
 fine_tune_lr: float = 0.0001  # Adam learning rate of the re-training (thesis 1e-5) [> 0]
-bf16: bool = False  # bfloat16 autocast of the training forward passes
+precision: str = "auto"  # training precision: auto (bf16 only on a CPU with native bf16, else fp32), fp32 or bf16 [one of: auto, fp32, bf16]
+channels_last: bool = True  # train in the channels-last memory format (faster CPU convolutions)
+validate_every: int = 250  # iterations between validation PSNR measurements (learning curves) [>= 1]
+srcnn_lr: float = 0.0001  # Adam learning rate of SRCNN (higher rates kill its ReLUs under L1) [> 0]
 sequential_retraining: bool = True  # re-train EMBSR x8's later modules on the ensemble outputs of the earlier ones
 self_ensemble: bool = True  # 8-variant geometric self-ensemble per module (EMBSR) and for EDSR+
 edsr_budget: str = "module"  # EDSR iterations: module (as one EMBSR module) or chain (as the whole EMBSR chain) [one of: module, chain]
 single_networks_at_x8: bool = False  # also train SRCNN and VDSR at x8 (the thesis has none)
 tile: int = 256  # tile side of the inference in LR pixels [>= 1]
 overlap: int = 16  # tile overlap in LR pixels [>= 0]
-threads: int = 0  # torch CPU threads (0 keeps torch's default) [>= 0]
+threads: int = 0  # torch CPU threads of training and inference (0 keeps torch's default: all cores) [>= 0]
 device: str = "auto"  # auto, cpu or cuda
 figure_crop_px: int = 128  # side of the HR crops in the figure [>= 1]
 export_weights_mb: float = 20.0  # export the trained EMBSR chains beside the results below this size in MB [>= 0]
@@ -99,7 +105,9 @@ settings = ex.SRSettings(
     bicubic_residual=bicubic_residual, dn_blocks=dn_blocks, dn_width=dn_width, dncnn_depth=dncnn_depth,
     dncnn_width=dncnn_width, vdsr_depth=vdsr_depth, vdsr_width=vdsr_width, srcnn_channels=tuple(srcnn_channels),
     batch_size=batch_size, patch=patch, iterations=iterations, lr=lr, lr_step_fraction=lr_step_fraction,
-    lr_decay=lr_decay, fine_tune_iterations=fine_tune_iterations, fine_tune_lr=fine_tune_lr, bf16=bf16, seed=seed,
+    lr_decay=lr_decay, fine_tune_iterations=fine_tune_iterations, fine_tune_lr=fine_tune_lr, bf16=ex.training_bf16(precision), channels_last=channels_last,
+    validation_images=n_validation_images, validate_every=validate_every, srcnn_lr=srcnn_lr, x8_patch=x8_patch,
+    threads=threads or None, seed=seed,
     sequential_retraining=sequential_retraining, self_ensemble=self_ensemble, edsr_budget=edsr_budget,
     single_networks_at_x8=single_networks_at_x8, tile=tile, overlap=overlap)
 crops = {}
@@ -112,7 +120,8 @@ if dry_run:
     atexit.register(shutil.rmtree, cache_root, True)
 cached_before = ex.cached_fingerprints(cache_root)
 data = ex.load_sr_data(Path(data_dir) if data_dir else None, n_train=n_train_images, n_eval=n_eval_images,
-                       seed=seed, **crops)
+                       seed=seed, n_validation=0 if dry_run else n_validation_images,
+                       grey_training=grey_training, **crops)
 run.record_source("sr_train", role="source", kind=data.kind, root=data.root, files=data.train_files.values(),
                   note=data.description)
 run.record_source("sr_eval", role="source", kind=data.kind, root=data.root, files=data.eval_files.values(),

@@ -35,6 +35,7 @@ from graspsr_lib.report.compare import beside_thesis
 from graspsr_lib.common.figures import new_figure
 from graspsr_lib.report.thesis_numbers import thesis_table
 from graspsr_lib.sr.datasets import benchmark_pairs, div2k_pairs, find_div2k_root, read_image
+from graspsr_lib.common.cpu import default_precision
 from graspsr_lib.sr.embedded import EMBEDDED_PHOTOS, embedded_names, embedded_split
 from graspsr_lib.sr.embsr import (
     DEGRADED_SCALE,
@@ -102,6 +103,21 @@ Budget = Literal["chain", "module"]
 _COUNT_COLUMNS = ("networks", "parameters", "training_iterations", "batch_size", "patch_px")
 
 
+PRECISIONS = ("auto", "fp32", "bf16")
+"""Values of the notebooks' ``precision`` parameter."""
+
+
+def training_bf16(precision: str) -> bool:
+    """Whether training runs in bfloat16 autocast: ``"bf16"`` yes, ``"fp32"`` no, ``"auto"`` only on a CPU
+    with native bf16 (:func:`graspsr_lib.common.cpu.default_precision`; emulated bf16 is several times
+    slower than fp32)."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {list(PRECISIONS)}, got {precision!r}")
+    if precision == "auto":
+        return default_precision() == "bf16"
+    return precision == "bf16"
+
+
 def resolve_device(name: str) -> str:
     """``"auto"``: ``"cuda"`` when available, else ``"cpu"``; ``"cpu"`` / ``"cuda"`` as given."""
     import torch
@@ -160,6 +176,12 @@ class SRSettings:
     tile: int = 256
     overlap: int = 16
     rounding: Rounding = "per_pass"
+    channels_last: bool = True
+    validation_images: int = 2
+    validate_every: int = 1000
+    srcnn_lr: float = 1e-4
+    x8_patch: int = 48
+    threads: int | None = None
 
     def __post_init__(self) -> None:
         if self.edsr_budget not in ("chain", "module"):
@@ -171,7 +193,7 @@ class SRSettings:
     def for_dry_run(self) -> SRSettings:
         """One iteration of every training at these model sizes, on batches of 2 patches of 16 px, no ensemble."""
         return dataclasses.replace(self, iterations=1, fine_tune_iterations=1, batch_size=2, patch=16,
-                                   self_ensemble=False)
+                                   self_ensemble=False, validation_images=0, x8_patch=16)
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -204,9 +226,13 @@ class SRSettings:
         else:
             raise ValueError(f"no training settings for network {network!r}")
         n = self.iterations if iterations is None else iterations
+        lr = self.srcnn_lr if network == "srcnn" else self.lr
+        milestones = tuple((i, r * lr / self.lr) for i, r in self.schedule(n))
         return TrainConfig(network=network, network_kwargs=kwargs, scale=scale, batch_size=self.batch_size,
-                           patch=patch, iterations=n, lr=self.lr, lr_milestones=self.schedule(n), seed=self.seed,
-                           bf16=self.bf16, checkpoint_every=max(1, min(1000, n)))
+                           patch=patch, iterations=n, lr=lr, lr_milestones=milestones, seed=self.seed,
+                           bf16=self.bf16, checkpoint_every=max(1, min(1000, n)), threads=self.threads,
+                           channels_last=self.channels_last, validation_images=self.validation_images,
+                           validate_every=min(self.validate_every, n) if self.validation_images else 0)
 
     def embsr_config(self) -> EMBSRConfig:
         return EMBSRConfig(
@@ -240,7 +266,8 @@ class SRData:
 
 
 def load_sr_data(
-    data_dir: Path | None, *, n_train: int, n_eval: int, seed: int, train_crop_px: int = 0, eval_crop_px: int = 0
+    data_dir: Path | None, *, n_train: int, n_eval: int, seed: int, train_crop_px: int = 0, eval_crop_px: int = 0,
+    n_validation: int = 0, grey_training: bool = True,
 ) -> SRData:
     """DIV2K when ``data_dir`` holds ``DIV2K_train_HR`` and ``DIV2K_valid_HR``, else the embedded photographs.
 
@@ -249,6 +276,13 @@ def load_sr_data(
     (``embedded_split(n_eval, seed=seed)``), the first ``n_train`` of the training side. ``n_train = 0``
     takes all. ``train_crop_px`` / ``eval_crop_px > 0`` keep only a centred square of that side (a
     multiple of 8) of every training / evaluation image (dry runs).
+
+    Embedded photographs: evaluation images are colour (RGB PSNR); with ``grey_training`` the grey
+    photographs (replicated to 3 channels) join the training side. ``n_validation``: that many colour
+    training-side images are put **last** in the training set, where
+    :attr:`graspsr_lib.sr.training.TrainConfig.validation_images` holds them apart from training to
+    measure convergence (never evaluation images, never Set5). DIV2K keeps its file order (the last
+    training images are the held-apart ones).
     """
     root = find_div2k_root(data_dir) if data_dir is not None and Path(data_dir).is_dir() else None
     if root is not None and all(any((root / f"DIV2K_{s}_HR").glob("*.png")) for s in ("train", "valid")):
@@ -262,11 +296,18 @@ def load_sr_data(
         evaluation = {p.stem: p for p in eval_files}
     else:
         train_names, eval_names = embedded_split(n_eval, seed=seed, names=embedded_names(colour_only=True))
-        train_names = train_names[:n_train] if n_train else train_names
+        if n_validation >= len(train_names):
+            raise ValueError(f"load_sr_data: n_validation={n_validation} leaves no colour training image "
+                             f"(the colour training side is {train_names})")
+        held = train_names[len(train_names) - n_validation:] if n_validation else []
+        grey = [n for n in embedded_names() if EMBEDDED_PHOTOS[n].grey] if grey_training else []
+        train_names = [n for n in train_names if n not in held] + grey
+        train_names = (train_names[:n_train] if n_train else train_names) + held
         train = {n: EMBEDDED_PHOTOS[n].path() for n in train_names}
         evaluation = {n: EMBEDDED_PHOTOS[n].path() for n in eval_names}
         kind, root = "embedded", None
-        description = (f"embedded photographs split by scene group (seed {seed}): train {train_names}, "
+        description = (f"embedded photographs split by scene group (seed {seed}): train {train_names}"
+                       f"{f' (the last {len(held)} held apart for validation: {held})' if held else ''}, "
                        f"evaluation {eval_names}")
     check_disjoint(train, evaluation)
     if train_crop_px or eval_crop_px:
@@ -504,6 +545,8 @@ def train_single_network(network: str, scale: int, data: SRData, settings: SRSet
             data.train, (scale, 1), multiple=scale, rounding=settings.rounding), scale=scale)
     else:
         config = settings.train_config(network, scale=scale, iterations=settings.edsr_iterations(scale))
+        if scale == 8:
+            config = dataclasses.replace(config, patch=settings.x8_patch)
         data_fp = step_fingerprint(data.train, (scale, 1), multiple=scale, rounding=settings.rounding)
 
     def build() -> list[ImagePair]:

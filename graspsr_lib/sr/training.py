@@ -33,6 +33,7 @@ import dataclasses
 import inspect
 import io
 import json
+import math
 import shutil
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -44,7 +45,7 @@ from typing import Any, Literal
 import numpy as np
 import torch
 import torch.nn.functional as F
-from torch import nn
+from torch import Tensor, nn
 from tqdm import tqdm
 
 from graspsr_lib import paths
@@ -87,6 +88,7 @@ MODULE_FILE = "module.json"
 CONFIG_FILE = "config.json"
 WEIGHTS_FILE = "weights.pt"
 HISTORY_FILE = "history.csv"
+VALIDATION_FILE = "validation.csv"
 
 EXECUTION_FIELDS: tuple[str, ...] = ("threads", "checkpoint_every")
 """Config fields that do not define the trained module and are left out of its fingerprint."""
@@ -107,6 +109,15 @@ class TrainConfig:
     ``(iteration, lr)`` pairs, the rate from that 0-based iteration on; before the first, ``lr``.
     ``bf16``: bfloat16 autocast of the forward pass (loss in float32). ``threads``: torch CPU threads
     (``None`` leaves the setting). ``checkpoint_every``: iterations between checkpoints.
+    ``channels_last``: train in the channels-last memory format (faster convolutions on CPUs; the
+    weights saved are the same tensors).
+
+    Validation (the convergence check of :func:`convergence_of`): with ``validation_images = k > 0`` the
+    **last k pairs** given to :func:`train_module` are held apart (never sampled for training) and the
+    network's RGB PSNR on their centred crops of at most ``validation_crop_px`` input pixels is measured
+    before the first iteration, every ``validate_every`` iterations and after the last
+    (:attr:`TrainedModule.validation`). The pair builders keep the image order of their training set,
+    and :func:`graspsr_lib.sr.experiments.load_sr_data` puts the held-apart images last.
     """
 
     network: str
@@ -125,6 +136,10 @@ class TrainConfig:
     bf16: bool = False
     threads: int | None = None
     checkpoint_every: int = ITERATIONS_PER_EPOCH
+    channels_last: bool = False
+    validation_images: int = 0
+    validate_every: int = 0
+    validation_crop_px: int = 96
 
     def __post_init__(self) -> None:
         if self.network not in NETWORKS:
@@ -135,6 +150,13 @@ class TrainConfig:
             _check_positive_int(name, getattr(self, name))
         if self.threads is not None:
             _check_positive_int("threads", self.threads)
+        for name in ("validation_images", "validate_every"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
+        if self.validation_images and not self.validate_every:
+            raise ValueError("validate_every must be >= 1 when validation_images > 0")
+        _check_positive_int("validation_crop_px", self.validation_crop_px)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
         if self.loss != "l1":
@@ -229,11 +251,52 @@ class TrainedModule:
     path: Path | None = None
     key_record: dict[str, Any] | None = None
     distributed: dict[str, Any] | None = None
+    validation: list[tuple[int, float]] = field(default_factory=list)
 
     @property
     def complete(self) -> bool:
         """Whether all ``config.iterations`` were run."""
         return self.iterations_done == self.config.iterations
+
+    @property
+    def convergence(self) -> Convergence | None:
+        """:func:`convergence_of` this module's validation curve (``None`` without one)."""
+        return convergence_of(self.validation, self.config.iterations)
+
+
+CONVERGENCE_MIN_GAIN_DB = 0.05
+"""A module has converged when its validation PSNR gains less than this over the last quarter."""
+
+CONVERGENCE_RULE = (
+    "converged = validation PSNR (RGB, held-apart training-side images, never evaluation images) gains "
+    f"less than {CONVERGENCE_MIN_GAIN_DB} dB over the last quarter of the iterations (best value after 3/4 "
+    "of the iterations minus the value at 3/4)"
+)
+"""The rule of :func:`convergence_of`, printed with the tables that use it."""
+
+
+@dataclass(frozen=True)
+class Convergence:
+    """Outcome of :data:`CONVERGENCE_RULE` on one validation curve (PSNR in dB)."""
+
+    converged: bool
+    gain_db: float
+    final_db: float
+    rule: str = CONVERGENCE_RULE
+
+
+def convergence_of(validation: Sequence[tuple[int, float]], iterations: int) -> Convergence | None:
+    """Apply :data:`CONVERGENCE_RULE` to ``validation`` = ``[(iterations done, PSNR dB), ...]`` of a run of
+    ``iterations``; ``None`` when the curve has no point at or before 3/4 of the run and one after it
+    (no curve recorded, or too few points to judge)."""
+    quarter = 0.75 * iterations
+    before = [v for i, v in validation if i <= quarter]
+    after = [v for i, v in validation if i > quarter]
+    if not before or not after:
+        return None
+    gain = max(after) - before[-1]
+    return Convergence(converged=gain < CONVERGENCE_MIN_GAIN_DB, gain_db=float(gain),
+                       final_db=float(validation[-1][1]))
 
 
 def build_module_network(config: TrainConfig) -> nn.Module:
@@ -283,8 +346,20 @@ def train_module(
     device = torch.device(device)
     ctx = context()
     per_rank_batch(config.batch_size, ctx, what="TrainConfig.batch_size")
-    sampler = PatchSampler(pairs, scale=config.scale, patch=config.patch, augment=config.augment, names=names)
+    pairs = list(pairs)
     data_fp = data_fingerprint if data_fingerprint is not None else pairs_fingerprint(pairs)
+    held = config.validation_images
+    if held and len(pairs) <= held:
+        raise ValueError(
+            f"TrainConfig.validation_images={held} holds apart every one of the {len(pairs)} training pairs; "
+            f"expected more pairs than held-apart images"
+        )
+    training_pairs = pairs[: len(pairs) - held]
+    if names is not None and held:
+        names = list(names)[: len(pairs) - held]
+    crops = [_validation_crop(lr, target, config) for lr, target in pairs[len(pairs) - held:]]
+    sampler = PatchSampler(training_pairs, scale=config.scale, patch=config.patch, augment=config.augment,
+                           names=names)
     parent = init.fingerprint if init is not None else None
     key = module_key(config, data_fp, parent=parent)
     fingerprint = key.digest
@@ -301,9 +376,12 @@ def train_module(
         if init is not None:
             _check_init(init, config)
             model.load_state_dict(init.model.state_dict())
+        if config.channels_last:
+            model = model.to(memory_format=torch.channels_last)
         optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, betas=config.betas, eps=config.eps)
         rng = np.random.default_rng(config.seed)
         history: list[float] = []
+        validation: list[tuple[int, float]] = []
         wall_before = 0.0
         if checkpoint_path.is_file():
             state = _load_checkpoint(checkpoint_path, fingerprint, config)
@@ -312,6 +390,7 @@ def train_module(
             torch.set_rng_state(state["torch_rng"])
             rng.bit_generator.state = json.loads(state["numpy_rng"])
             history = state["history"].tolist()
+            validation = [(int(i), float(v)) for i, v in state["validation"].tolist()]
             wall_before = float(state["wall_time_s"])
         start = len(history)
         session_start = time.perf_counter()
@@ -331,6 +410,7 @@ def train_module(
                     "torch_rng": torch.get_rng_state(),
                     "numpy_rng": json.dumps(rng.bit_generator.state),
                     "history": torch.tensor(history, dtype=torch.float64),
+                    "validation": torch.tensor(validation, dtype=torch.float64).reshape(-1, 2),
                     "wall_time_s": wall_before + time.perf_counter() - session_start,
                 },
             )
@@ -342,11 +422,20 @@ def train_module(
             total=config.iterations, initial=start, desc=f"{config.network} x{config.scale}", unit="it",
             mininterval=PROGRESS_MININTERVAL_S, disable=not progress or not ctx.is_main,
         )
+        def validate(done: int) -> None:
+            if crops and (not validation or validation[-1][0] != done):
+                validation.append((done, _validation_psnr(model, crops, config, device)))
+                model.train()
+
         try:
+            if start == 0:
+                validate(0)
             for iteration in range(start, end):
                 loss = _train_step(trained, optimizer, sampler, rng, config, iteration, device, ctx)
                 history.append(loss)
                 done = iteration + 1
+                if config.validate_every and (done % config.validate_every == 0 or done == config.iterations):
+                    validate(done)
                 if done % config.checkpoint_every == 0 or done == end:
                     save()
                 bar.update()
@@ -368,6 +457,7 @@ def train_module(
             parent_fingerprint=parent,
             key_record=key.as_record(),
             distributed=ctx.record(),
+            validation=validation,
         )
 
 
@@ -451,6 +541,8 @@ def write_module_files(module: TrainedModule, folder: Path) -> None:
     atomic_write_with(folder / WEIGHTS_FILE, lambda handle: torch.save(state, handle))
     atomic_write_text(folder / CONFIG_FILE, json.dumps(module.config.as_dict(), indent=2, sort_keys=True) + "\n")
     atomic_write_text(folder / HISTORY_FILE, _history_csv(module.history, module.config))
+    atomic_write_text(folder / VALIDATION_FILE, "iterations,psnr_db\n" + "".join(
+        f"{i},{v!r}\n" for i, v in module.validation))
     metadata = {
         "kind": MODULE_KIND,
         "fingerprint": module.fingerprint,
@@ -498,6 +590,10 @@ def load_module(path: Path, *, device: str | torch.device = "cpu") -> TrainedMod
         history = [float(row["loss"]) for row in csv.DictReader(handle)]
     key_file = folder / KEY_FILE
     key_record = _read_json(key_file, "a cache key record") if key_file.is_file() else None
+    validation: list[tuple[int, float]] = []
+    if (folder / VALIDATION_FILE).is_file():
+        with open(folder / VALIDATION_FILE, newline="") as handle:
+            validation = [(int(row["iterations"]), float(row["psnr_db"])) for row in csv.DictReader(handle)]
     return TrainedModule(
         model=model.to(device).eval(),
         config=config,
@@ -510,6 +606,7 @@ def load_module(path: Path, *, device: str | torch.device = "cpu") -> TrainedMod
         path=folder,
         key_record=key_record,
         distributed=metadata.get("distributed"),
+        validation=validation,
     )
 
 
@@ -603,6 +700,8 @@ def _train_step(
         group["lr"] = config.lr_at(iteration)
     part = shard(config.batch_size, ctx.rank, ctx.world_size)
     lr_batch, target_batch = (t[part].to(device) for t in sampler.sample(config.batch_size, rng))
+    if config.channels_last:
+        lr_batch = lr_batch.contiguous(memory_format=torch.channels_last)
     with torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=config.bf16):
         output = model(lr_batch)
     if output.shape != target_batch.shape:
@@ -615,6 +714,38 @@ def _train_step(
     loss.backward()
     optimizer.step()
     return all_reduce_sum(float(loss.item()), ctx, device) / ctx.world_size
+
+
+def _validation_crop(lr: np.ndarray, target: np.ndarray, config: TrainConfig) -> tuple[Tensor, np.ndarray]:
+    """Centred crop of one held-apart pair: the input ``(1, 3, c, c)`` float in [0, 1] (``c`` at most
+    ``config.validation_crop_px``) and the target crop, uint8 ``(s c, s c, 3)``."""
+    c = min(config.validation_crop_px, lr.shape[0], lr.shape[1])
+    y, x = (lr.shape[0] - c) // 2, (lr.shape[1] - c) // 2
+    s = target.shape[0] // lr.shape[0]
+    lr_crop = torch.from_numpy(np.ascontiguousarray(lr[y:y + c, x:x + c].transpose(2, 0, 1))).float().div(255.0)
+    return lr_crop[None], target[s * y:s * (y + c), s * x:s * (x + c)]
+
+
+def _validation_psnr(model: nn.Module, crops: Sequence[tuple[Tensor, np.ndarray]], config: TrainConfig,
+                     device: torch.device) -> float:
+    """Mean RGB PSNR (dB) of ``model`` on the validation crops: outputs clipped and rounded to 8 bit,
+    ``scale + 6`` pixels shaved (the DIV2K convention; at most a quarter of a tiny crop), in the training precision."""
+    model.eval()
+    shave = (config.scale if config.scale > 1 else 0) + 6
+    values = []
+    with torch.no_grad(), torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=config.bf16):
+        for lr_crop, target in crops:
+            x = lr_crop.to(device)
+            if config.channels_last:
+                x = x.contiguous(memory_format=torch.channels_last)
+            out = model(x).float().clamp(0.0, 1.0)[0].permute(1, 2, 0).cpu().numpy()
+            out = np.round(out * 255.0)
+            cut = min(shave, min(target.shape[:2]) // 4)
+            diff = out[cut:target.shape[0] - cut, cut:target.shape[1] - cut] - target[
+                cut:target.shape[0] - cut, cut:target.shape[1] - cut].astype(np.float64)
+            mse = float(np.mean(diff ** 2))
+            values.append(10.0 * math.log10(255.0 ** 2 / max(mse, 1e-12)))
+    return float(np.mean(values))
 
 
 @contextlib.contextmanager

@@ -28,10 +28,8 @@ notebooks:
     bf16: true
     real_cv_folds: 3
     latency_repeats: 10
-  04_div2k_sr:
-    threads: 1
-  05_ntire2018_tracks:
-    threads: 1
+  04_div2k_sr: {}  # the notebook's defaults: 3000 iterations per module, all cores, precision by the CPU
+  05_ntire2018_tracks: {}
   06_robot_trials:
     rendered_dataset: default
     transfer_epochs: 5

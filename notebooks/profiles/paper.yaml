@@ -31,6 +31,10 @@ notebooks:
     device: auto
   04_div2k_sr:
     n_eval_images: 10
+    precision: fp32
+    validate_every: 1000
+    x8_patch: 48
+    srcnn_lr: 0.0001
     sr_blocks: 32
     sr_width: 256
     sr_res_scale: 0.1
@@ -52,6 +56,10 @@ notebooks:
     single_networks_at_x8: false
   05_ntire2018_tracks:
     n_eval_images: 10
+    precision: fp32
+    validate_every: 1000
+    x8_patch: 48
+    srcnn_lr: 0.0001
     sr_blocks: 32
     sr_width: 256
     sr_res_scale: 0.1

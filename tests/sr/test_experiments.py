@@ -24,10 +24,42 @@ def test_embedded_training_and_evaluation_images_never_overlap() -> None:
     assert not set(data.train.images) & set(data.evaluation.images)
     groups = lambda names: {EMBEDDED_PHOTOS[n].group for n in names}  # noqa: E731
     assert not groups(data.train.images) & groups(data.evaluation.images)
-    assert all(not EMBEDDED_PHOTOS[n].grey for n in [*data.train.images, *data.evaluation.images])
+    assert all(not EMBEDDED_PHOTOS[n].grey for n in data.evaluation.images)
+    assert {n for n in data.train.images if EMBEDDED_PHOTOS[n].grey} == {
+        n for n, photo in EMBEDDED_PHOTOS.items() if photo.grey}
+    colour_only = ex.load_sr_data(None, n_train=0, n_eval=3, seed=0, grey_training=False)
+    assert all(not EMBEDDED_PHOTOS[n].grey for n in colour_only.train.images)
     cropped = ex.load_sr_data(None, n_train=1, n_eval=1, seed=0, train_crop_px=100, eval_crop_px=100)
     assert len(cropped.train.images) == 1
     assert {im.shape for im in [*cropped.train.images.values(), *cropped.evaluation.images.values()]} == {(96, 96, 3)}
+
+
+def test_validation_images_are_colour_training_side_images_put_last() -> None:
+    data = ex.load_sr_data(None, n_train=3, n_eval=5, seed=0, n_validation=2)
+    names = data.train.names
+    assert len(names) == 5 and not set(names) & set(data.evaluation.images)
+    held = names[-2:]
+    assert all(not EMBEDDED_PHOTOS[n].grey for n in held)
+    assert "held apart for validation" in data.description and all(n in data.description for n in held)
+    plain = ex.load_sr_data(None, n_train=0, n_eval=5, seed=0)
+    assert set(held) <= set(plain.train.images)
+    with pytest.raises(ValueError, match="n_validation=4 leaves no colour training image"):
+        ex.load_sr_data(None, n_train=0, n_eval=5, seed=0, n_validation=4)
+
+
+def test_train_config_carries_validation_speed_and_srcnn_rate() -> None:
+    settings = ex.SRSettings(iterations=300, validate_every=100, validation_images=2, srcnn_lr=1e-4, lr=1e-3,
+                             lr_step_fraction=2 / 3, threads=2, x8_patch=16)
+    config = settings.train_config("edsr", scale=2)
+    assert (config.validation_images, config.validate_every, config.channels_last, config.threads) == (2, 100, True, 2)
+    srcnn = settings.train_config("srcnn")
+    assert srcnn.lr == pytest.approx(1e-4) and srcnn.lr_milestones == ((200, pytest.approx(1e-5)),)
+    assert settings.train_config("edsr", scale=2).lr == pytest.approx(1e-3)
+    assert ex.SRSettings(iterations=50, validate_every=1000).train_config("dncnn").validate_every == 50
+    assert settings.for_dry_run().train_config("edsr").validation_images == 0
+    assert ex.training_bf16("fp32") is False and ex.training_bf16("bf16") is True
+    with pytest.raises(ValueError, match="precision must be one of"):
+        ex.training_bf16("fp16")
 
 
 def test_check_disjoint_catches_shared_names_paths_and_identical_files(tmp_path: Path) -> None:

@@ -161,6 +161,7 @@ def test_cached_module_trains_once_then_loads(pairs, tmp_path: Path) -> None:
     folder = tmp_path / "sr_module" / config.fingerprint("pairs-v1")[:16]
     assert first.path == folder == training.module_folder(tmp_path, first.fingerprint)
     assert sorted(p.name for p in folder.iterdir()) == ["config.json", "history.csv", "key.json", "module.json",
+                                                            "validation.csv",
                                                         "weights.pt"]
     assert not (tmp_path / "sr_module" / f".{first.fingerprint[:16]}.work").exists()
     metadata = json.loads((folder / "module.json").read_text())
@@ -203,3 +204,50 @@ def test_fine_tune_starts_from_the_parent_and_is_cached_under_its_own_fingerprin
     assert again.path == child.path and again.parent_fingerprint == parent.fingerprint
     with pytest.raises(ValueError, match=r"keeps the parent's architecture: \['scale'\]"):
         fine_tune(parent, pairs, "pairs-v2", scale=4, cache_root=tmp_path)
+
+
+def test_validation_holds_the_last_pairs_apart_and_records_a_curve(tmp_path: Path) -> None:
+    rng = np.random.default_rng(1)
+    three = []
+    for _ in range(3):
+        lr = rng.integers(0, 256, (12, 14, 3), dtype=np.uint8)
+        three.append((lr, lr.repeat(2, axis=0).repeat(2, axis=1)))
+    config = tiny_config(validation_images=1, validate_every=2, validation_crop_px=8)
+    module = train_module(config, three, workdir=tmp_path / "a", progress=False)
+    assert [i for i, _ in module.validation] == [0, 2, 4, 6]
+    # the held-apart pair never trains: changing it changes the curve, not the weights
+    other = [three[0], three[1], (255 - three[2][0], 255 - three[2][1])]
+    changed = train_module(config, other, workdir=tmp_path / "b", progress=False, data_fingerprint=module.data_fingerprint)
+    assert_same_weights(module.model, changed.model)
+    assert module.validation != changed.validation
+    # resumed runs keep the curve; saved modules load it
+    first = train_module(config, three, workdir=tmp_path / "c", progress=False, stop_after=3)
+    assert [i for i, _ in first.validation] == [0, 2]
+    resumed = train_module(config, three, workdir=tmp_path / "c", progress=False)
+    assert resumed.validation == module.validation
+    saved = training.save_module(module, tmp_path / "saved")
+    assert load_module(saved).validation == module.validation
+    with pytest.raises(ValueError, match="holds apart every one of the 3 training pairs"):
+        train_module(tiny_config(validation_images=3, validate_every=2), three, workdir=tmp_path / "d", progress=False)
+    with pytest.raises(ValueError, match="validate_every must be >= 1"):
+        tiny_config(validation_images=1)
+
+
+def test_channels_last_trains_the_same_network_to_float_rounding(pairs, tmp_path: Path) -> None:
+    plain = train_module(tiny_config(), pairs, workdir=tmp_path / "plain", progress=False)
+    fast = train_module(tiny_config(channels_last=True), pairs, workdir=tmp_path / "cl", progress=False)
+    for key, value in plain.model.state_dict().items():
+        assert torch.allclose(value, fast.model.state_dict()[key].contiguous(), atol=1e-4), key
+
+
+def test_convergence_rule_on_curves() -> None:
+    rising = [(i, 30.0 + i / 100) for i in range(0, 101, 10)]  # +0.25 dB over the last quarter
+    flat = [(i, 30.0 + min(i, 50) / 100) for i in range(0, 101, 10)]
+    late_drop = [(i, 30.0 + i / 1000 - (0.2 if i > 75 else 0.0)) for i in range(0, 101, 10)]
+    assert training.convergence_of(rising, 100).converged is False
+    assert training.convergence_of(rising, 100).gain_db == pytest.approx(0.30)
+    assert training.convergence_of(flat, 100).converged is True
+    assert training.convergence_of(late_drop, 100).converged is True
+    assert training.convergence_of(flat[:7], 100) is None  # nothing after 3/4 of the run
+    assert training.convergence_of([], 100) is None
+    assert "0.05 dB over the last quarter" in training.CONVERGENCE_RULE

@@ -6,7 +6,7 @@ MATLAB-compatible resize of the protocols); SRCNN restores detail at that size. 
 padding keeps the size: input ``(N, 3, H, W)`` RGB in [0, 1] -> output ``(N, 3, H, W)``.
 
 ``bicubic_residual`` (off in the published network; for CPU profiles) adds the bicubic input back,
-``out = x + tail(body(x))`` with the tail starting at zero, so short training starts from bicubic quality.
+``out = x + tail(body(x))`` with the tail initialised at N(0, 0.001), so short training starts from bicubic quality.
 """
 from __future__ import annotations
 
@@ -15,6 +15,10 @@ from collections.abc import Sequence
 from torch import Tensor, nn
 
 from graspsr_lib.sr.networks.common import check_image_batch, check_positive_int, conv
+
+
+SRCNN_TAIL_INIT_STD = 1e-3
+"""Standard deviation of the reconstruction layer's initial weights with ``bicubic_residual`` (Dong et al.)."""
 
 
 class SRCNN(nn.Module):
@@ -33,7 +37,12 @@ class SRCNN(nn.Module):
         self.tail = conv(c2, 3, k3)
         self.bicubic_residual = bicubic_residual
         if bicubic_residual:
-            nn.init.zeros_(self.tail.weight)
+            # SRCNN's own initialisation of its reconstruction layer, N(0, 0.001): the output starts within
+            # a fraction of a grey level of the bicubic input, yet the body receives gradients from the
+            # first step. A zero tail (as in EDSR's residual here) lets Adam's normalised steps drive the
+            # ReLUs of the body dead before the tail grows, and the network stays at bicubic (measured:
+            # 300 steps at lr 1e-3 ended with 90% dead units and output == bicubic to 8 bit).
+            nn.init.normal_(self.tail.weight, std=SRCNN_TAIL_INIT_STD)
             nn.init.zeros_(self.tail.bias)
 
     def forward(self, x: Tensor) -> Tensor:
