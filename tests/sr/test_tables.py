@@ -15,6 +15,7 @@ from graspsr_lib.sr import findings, tables
 from graspsr_lib.sr.embedded import load_embedded
 from graspsr_lib.sr.embsr import ImageSet
 from graspsr_lib.sr.training import TrainedModule, build_module_network
+from graspsr_lib.sr.verdicts import untestable_methods
 
 
 def small_data(names: tuple[str, ...] = ("coffee", "chelsea", "astronaut"), side: int = 160) -> ex.SRData:
@@ -110,21 +111,25 @@ def test_misalignment_note_states_the_computed_costs() -> None:
 def test_module_table_has_the_convergence_columns() -> None:
     import torch
 
-    def module(fingerprint: str, convergence: object | None) -> TrainedModule:
-        config = ex.SRSettings(sr_blocks=1, sr_width=4).train_config("edsr", scale=2, iterations=3)
-        trained = TrainedModule(model=torch.nn.Conv2d(3, 3, 1), config=config, fingerprint=fingerprint,
-                                data_fingerprint="d", history=[0.1], wall_time_s=1.0, iterations_done=3)
-        if convergence is not None:
-            trained.convergence = convergence  # type: ignore[attr-defined]
-        return trained
+    def module(fingerprint: str, validation: list[tuple[int, float]]) -> TrainedModule:
+        config = ex.SRSettings(sr_blocks=1, sr_width=4).train_config("edsr", scale=2, iterations=400)
+        return TrainedModule(model=torch.nn.Conv2d(3, 3, 1), config=config, fingerprint=fingerprint,
+                             data_fingerprint="d", history=[0.1], wall_time_s=1.0, iterations_done=400,
+                             validation=validation)
 
-    named = {"a": module("a" * 40, SimpleNamespace(converged=False, gain_db=0.3, final_db=30.0, rule="r")),
-             "b": module("b" * 40, None)}
+    named = {"a": module("a" * 40, [(100, 29.0), (300, 29.7), (400, 30.0)]), "b": module("b" * 40, [])}
     table = tables.module_table(named, {"b" * 40}, {"a": "baseline x2"}).set_index("module")
     assert table.loc["a", "converged"] == False  # noqa: E712  (pandas boolean NA-aware dtype)
-    assert table.loc["a", "val_gain_last_quarter_db"] == 0.3
+    assert table.loc["a", "val_gain_last_quarter_db"] == pytest.approx(0.3)
     assert table.loc["b", "converged"] is pd.NA and math.isnan(table.loc["b", "val_gain_last_quarter_db"])
     assert list(table["origin"]) == ["trained in this run", "cache"]
+    assert "not converged" in ev_untestable(named["a"])
+
+
+def ev_untestable(module: TrainedModule) -> str:
+    """The not-testable reason a method on ``module`` gets (through the real ``convergence`` property)."""
+    method = ev.SRMethod("EDSR", 2, lambda lr: lr, (module,))
+    return untestable_methods([method])[(2, "EDSR")]
 
 
 def test_training_cost_counts_a_parent_once() -> None:
