@@ -269,7 +269,7 @@ denoisers = ex.train_denoisers(degraded_train, data, settings, **common)
 dn_per_image = ev.evaluate_denoisers(denoisers, degraded_eval, data, settings, device=device_name)
 dn_means = ev.summarise(dn_per_image, ["method"])
 table32 = tables.table_3_2(dn_means)
-dn_untestable = vd.untestable_methods(ev.denoiser_methods(denoisers, settings))
+dn_untestable = vd.untestable_methods([m for group in ev.table_3_2_methods(denoisers, settings) for m in group])
 claims32 = vd.beats_reference_verdicts(dn_per_image, tables.REGISTERED_INPUT, untestable=dn_untestable,
                                        methods=list(denoisers))
 claims32[f"{tables.REGISTERED_INPUT} > {tables.UNREGISTERED_INPUT}"] = vd.paired_verdict(

@@ -315,25 +315,32 @@ def unregistered_input_name(method: str) -> str:
     return f"{method} (unregistered input)"
 
 
+def table_3_2_methods(denoisers: Mapping[str, TrainedModule], settings: SRSettings, *, device: str = "cpu"
+                      ) -> tuple[list[SRMethod], list[SRMethod]]:
+    """Table 3.2's methods: ``(on registered inputs, on inputs as given)``.
+
+    On registered inputs: the registered input (no restoration) and the four denoisers. On the inputs as
+    given: the unregistered input (no restoration) and the denoisers trained on misaligned pairs (rows
+    ``"<name> (unregistered input)"``), i.e. no registration anywhere.
+    """
+    misaligned = [module_method(unregistered_input_name(n), m, settings, device=device)
+                  for n, m in denoisers.items() if not DENOISER_METHODS[n][1]]
+    return denoiser_methods(denoisers, settings, device=device), [identity_method(UNREGISTERED_INPUT), *misaligned]
+
+
 def evaluate_denoisers(denoisers: Mapping[str, TrainedModule], degraded: DegradedSet, data: SRData,
                        settings: SRSettings, *, device: str = "cpu") -> pd.DataFrame:
-    """Table 3.2 per image, all by :data:`DENOISER_PROTOCOL` against the x4 bicubic target:
-
-    * the four denoisers and the registered input (no restoration) on the registered evaluation inputs;
-    * on the evaluation inputs as given (the same border cropped): the unregistered input (no
-      restoration) and the denoisers trained on misaligned pairs (rows ``"<name> (unregistered input)"``),
-      i.e. no registration anywhere.
+    """Table 3.2 per image (:func:`table_3_2_methods`), all by :data:`DENOISER_PROTOCOL` against the x4
+    bicubic target, on the registered evaluation inputs and on the inputs as given (the same border cropped).
 
     No bicubic row: the x4 domain has no change of size, so bicubic interpolation would be the identity
     (the input rows); the registration itself resamples the input with a sub-pixel (bicubic) shift.
     """
+    on_registered, on_given = table_3_2_methods(denoisers, settings, device=device)
     registered = denoiser_eval_pairs(degraded, data, registered=True, rounding=settings.rounding)
     as_given = denoiser_eval_pairs(degraded, data, registered=False, rounding=settings.rounding)
-    misaligned = [module_method(unregistered_input_name(n), m, settings, device=device)
-                  for n, m in denoisers.items() if not DENOISER_METHODS[n][1]]
-    return pd.concat([evaluate(denoiser_methods(denoisers, settings, device=device), registered, DENOISER_PROTOCOL),
-                      evaluate([identity_method(UNREGISTERED_INPUT), *misaligned], as_given, DENOISER_PROTOCOL)],
-                     ignore_index=True)
+    return pd.concat([evaluate(on_registered, registered, DENOISER_PROTOCOL),
+                      evaluate(on_given, as_given, DENOISER_PROTOCOL)], ignore_index=True)
 
 
 REGISTERED_INPUT_EMBSR = "EMBSR (registered input, oracle)"
