@@ -147,7 +147,6 @@ common = {"cache_root": cache_root, "progress": True, "device": device_name}
 recorded = {"settings": settings.as_dict(), "data": data.description, "dry_run": dry_run, "device": device_name}
 judged = {vd.NOISE_RULE_KEY: vd.NOISE_RULE}
 print(data.description)
-print(f"Noise rule of every verdict below: {vd.NOISE_RULE}")
 
 # %% [markdown]
 # ## Training
@@ -202,7 +201,7 @@ run.write_table(per_image, "table_3_1_per_image", sources=["sr_train", "sr_eval"
                 caption="Table 3.1 per evaluation image: PSNR, SSIM and runtime of each method (the paired "
                         "differences of the verdicts are taken over these rows).",
                 protocol={**ev.DIV2K_CONVENTION.as_dict(), **recorded})
-for claim, verdict in claims31.items():
+for claim, verdict in vd.with_rule(claims31).items():
     print(f"{claim}: {verdict}")
 table31
 
@@ -227,7 +226,7 @@ run.write_table(set5_means, "set5_benchmark", sources=["sr_train", "set5_referen
                 caption="Mean PSNR (dB) and SSIM on Set5 (provided LR files of the reference subset), benchmark "
                         "convention (Y of BT.601 rounded to 8 bit, shave = scale); 'not run' where Set5 is absent.",
                 protocol={**ev.BENCHMARK_CONVENTION.as_dict(), **judged, **recorded}, verdicts=vd.with_rule(set5_claims))
-for claim, verdict in set5_claims.items():
+for claim, verdict in vd.with_rule(set5_claims).items():
     print(f"{claim}: {verdict}")
 set5_means
 
@@ -308,7 +307,7 @@ run.write_table(shifts, "track2_shifts", sources=["sr_eval"],
                 caption="Misalignment of the track-2 evaluation inputs in x4 LR pixels: drawn by the synthetic "
                         "generator (NaN for real inputs) and estimated by the registration (opposite sign).",
                 protocol={"seed": seed, "shift_factor": shift_factor})
-for claim, verdict in claims32.items():
+for claim, verdict in vd.with_rule(claims32).items():
     print(f"{claim}: {verdict}")
 display(Markdown(registration_note))
 table32

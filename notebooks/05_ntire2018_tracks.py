@@ -133,7 +133,6 @@ edsr_name = "EDSR+" if settings.self_ensemble else "EDSR"
 judged = {vd.NOISE_RULE_KEY: vd.NOISE_RULE}
 crop_protocol = {**ev.DIV2K_CONVENTION.as_dict(), "crop_px": figure_crop_px, "panel_values": srfig.CROP_PSNR_PROTOCOL}
 print(data.description)
-print(f"Noise rule of every verdict below: {vd.NOISE_RULE}")
 
 # %% [markdown]
 # ## Track-1 modules and EDSR (from `04_div2k_sr` through the cache)
@@ -173,7 +172,7 @@ run.write_figure(srfig.comparison_figure(srfig.figure_rows(pairs8, outputs8, sho
                  caption="Track 1 (x8 bicubic), centred HR crops of the evaluation images; under each output the PSNR "
                          "of the crop shown. Whole-image PSNR: " + srfig.psnr_summary(per8, shown, figure_images),
                  protocol=crop_protocol)
-for claim, verdict in claims33.items():
+for claim, verdict in vd.with_rule(claims33).items():
     print(f"{claim}: {verdict}")
 table33
 
@@ -226,7 +225,7 @@ for track, table_name, fig_name, thesis_ref, thesis_fig in (
         protocol={**ev.DIV2K_CONVENTION.as_dict(), "registered_to_hr": "translation, sub-pixel",
                   "unregistered_vs_registered": note, **judged, **recorded},
         verdicts=vd.with_rule(claims))
-    for claim, verdict in claims.items():
+    for claim, verdict in vd.with_rule(claims).items():
         print(f"{claim}: {verdict}")
     display(Markdown(f"**Track {track}.** {note}"))
     run.write_figure(srfig.comparison_figure(srfig.figure_rows(pairs, outputs, shown, figure_images,
