@@ -101,6 +101,7 @@ from graspsr_lib.sr import evaluation as ev
 from graspsr_lib.sr import experiments as ex
 from graspsr_lib.sr import figures as srfig
 from graspsr_lib.sr import findings, tables
+from graspsr_lib.sr import track_evaluation as te
 from graspsr_lib.sr import verdicts as vd
 from graspsr_lib.sr.embsr import embsr_chain
 from graspsr_lib.sr.upscale import export_chains, register_chains
@@ -265,10 +266,10 @@ runtime
 degraded_train = ex.track_inputs(data, "mild", side="train", seed=seed, shift_factor=shift_factor)
 degraded_eval = ex.track_inputs(data, "mild", side="evaluation", seed=seed, shift_factor=shift_factor)
 denoisers = ex.train_denoisers(degraded_train, data, settings, **common)
-dn_per_image = ev.evaluate_denoisers(denoisers, degraded_eval, data, settings, device=device_name)
+dn_per_image = te.evaluate_denoisers(denoisers, degraded_eval, data, settings, device=device_name)
 dn_means = ev.summarise(dn_per_image, ["method"])
 table32 = tables.table_3_2(dn_means)
-dn_untestable = vd.untestable_methods([m for group in ev.table_3_2_methods(denoisers, settings) for m in group])
+dn_untestable = vd.untestable_methods([m for group in te.table_3_2_methods(denoisers, settings) for m in group])
 claims32 = vd.beats_reference_verdicts(dn_per_image, tables.REGISTERED_INPUT, untestable=dn_untestable,
                                        methods=list(denoisers))
 claims32[f"{tables.REGISTERED_INPUT} > {tables.UNREGISTERED_INPUT}"] = vd.paired_verdict(
@@ -285,7 +286,7 @@ for better, worse, claim in (
 shifts = findings.input_shifts(degraded_eval, data.evaluation, rounding=settings.rounding)
 gains = tables.registration_gain_table(dn_per_image)
 registration_note = findings.registration_note(gains, shifts, kind=degraded_eval.kind, shift_factor=shift_factor)
-dn_protocol = {**ev.DENOISER_PROTOCOL.as_dict(), "track": "mild", "inputs": degraded_eval.kind,
+dn_protocol = {**te.DENOISER_PROTOCOL.as_dict(), "track": "mild", "inputs": degraded_eval.kind,
                "shift_factor": shift_factor, **judged, **recorded}
 run.write_table(table32, "table_3_2_denoisers", thesis_ref="Table 3.2", sources=["sr_train", "sr_eval"],
                 caption=f"Mean PSNR (dB) in the x4 domain against the x4 bicubic downscale of HR, on the registered "

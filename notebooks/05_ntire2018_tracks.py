@@ -93,6 +93,7 @@ from graspsr_lib.sr import evaluation as ev
 from graspsr_lib.sr import experiments as ex
 from graspsr_lib.sr import figures as srfig
 from graspsr_lib.sr import findings, tables
+from graspsr_lib.sr import track_evaluation as te
 from graspsr_lib.sr import verdicts as vd
 from graspsr_lib.sr.embsr import DEGRADED_TRACKS, embsr_chain, train_track
 
@@ -196,12 +197,12 @@ for track, table_name, fig_name, thesis_ref, thesis_fig in (
     track_modules.update(modules)
     known.update({m.fingerprint: m for m in modules.values()})
     chain = embsr_chain(modules, track, self_ensemble=settings.self_ensemble)
-    pairs = ev.track_eval_pairs(degraded_eval, data)
-    registered_pairs = ev.track_eval_pairs(degraded_eval, data, registered_input=True, rounding=settings.rounding)
+    pairs = te.track_eval_pairs(degraded_eval, data)
+    registered_pairs = te.track_eval_pairs(degraded_eval, data, registered_input=True, rounding=settings.rounding)
     methods = [ev.bicubic_method(4), ev.module_method(edsr_name, models.edsr[4], settings,
                                                       self_ensemble=settings.self_ensemble, device=device_name),
                ev.chain_method("EMBSR", chain, settings, device=device_name)]
-    oracle = ev.chain_method(ev.REGISTERED_INPUT_EMBSR, chain, settings, device=device_name)
+    oracle = ev.chain_method(te.REGISTERED_INPUT_EMBSR, chain, settings, device=device_name)
     outputs = {}
     per_image = pd.concat([
         ev.evaluate(methods, pairs, ev.DIV2K_CONVENTION, register_to_hr=True, outputs=outputs, keep=figure_images),
@@ -214,7 +215,7 @@ for track, table_name, fig_name, thesis_ref, thesis_fig in (
                                                                              untestable=untestable),
               f"EMBSR > Bicubic on the {track} track": vd.paired_verdict("EMBSR", "Bicubic", per_image,
                                                                          untestable=untestable)}
-    note = findings.misalignment_note(means, registered_input=ev.REGISTERED_INPUT_EMBSR)
+    note = findings.misalignment_note(means, registered_input=te.REGISTERED_INPUT_EMBSR)
     track_tables[track] = run.write_table(
         tables.ntire_table(thesis_key, means, ours_data=where), table_name,
         thesis_ref=thesis_ref, sources=["sr_train", "sr_eval"],

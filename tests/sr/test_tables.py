@@ -12,6 +12,7 @@ import pytest
 from graspsr_lib.sr import evaluation as ev
 from graspsr_lib.sr import experiments as ex
 from graspsr_lib.sr import findings, tables
+from graspsr_lib.sr import track_evaluation as te
 from graspsr_lib.sr.embedded import load_embedded
 from graspsr_lib.sr.embsr import ImageSet
 from graspsr_lib.sr.training import TrainedModule, build_module_network
@@ -44,7 +45,7 @@ def test_table_3_2_scores_doing_nothing_registered_and_as_given() -> None:
     config = settings.train_config("dncnn", iterations=1)
     untrained = TrainedModule(model=build_module_network(config).eval(), config=config, fingerprint="f" * 40,
                               data_fingerprint="d", history=[], wall_time_s=0.0, iterations_done=0)
-    per_image = ev.evaluate_denoisers({"DnCNN": untrained, "DnCNN (aligned)": untrained}, degraded, data, settings)
+    per_image = te.evaluate_denoisers({"DnCNN": untrained, "DnCNN (aligned)": untrained}, degraded, data, settings)
     assert list(dict.fromkeys(per_image["method"])) == [
         tables.REGISTERED_INPUT, "DnCNN", "DnCNN (aligned)", tables.UNREGISTERED_INPUT, "DnCNN (unregistered input)"]
     assert set(per_image["shave"]) == {6} and len(per_image) == 5 * 3
@@ -96,15 +97,15 @@ def test_input_shifts_recover_the_drawn_shift() -> None:
 
 
 def test_misalignment_note_states_the_computed_costs() -> None:
-    means = pd.DataFrame({"method": ["Bicubic", "EMBSR", ev.REGISTERED_INPUT_EMBSR],
+    means = pd.DataFrame({"method": ["Bicubic", "EMBSR", te.REGISTERED_INPUT_EMBSR],
                           "psnr_db": [24.6, 25.5, 25.6], "psnr_unregistered_db": [22.0, 21.3, 25.58]})
-    note = findings.misalignment_note(means, registered_input=ev.REGISTERED_INPUT_EMBSR)
+    note = findings.misalignment_note(means, registered_input=te.REGISTERED_INPUT_EMBSR)
     assert "EMBSR is -0.70 dB against Bicubic (21.30 vs 22.00 dB)" in note
     assert "after registering each output to HR it is +0.90 dB" in note
     assert "costs EMBSR more (4.20 dB) than Bicubic (2.60 dB)" in note
     assert "agree within 0.02 dB" in note
     far = means.assign(psnr_unregistered_db=[22.0, 21.3, 24.0])
-    assert "still differ by 1.60 dB" in findings.misalignment_note(far, registered_input=ev.REGISTERED_INPUT_EMBSR)
+    assert "still differ by 1.60 dB" in findings.misalignment_note(far, registered_input=te.REGISTERED_INPUT_EMBSR)
     assert findings.misalignment_note(means.iloc[:2], registered_input="X").startswith("not run")
 
 
