@@ -104,6 +104,7 @@ from graspsr_lib.sr import findings, tables
 from graspsr_lib.sr import track_evaluation as te
 from graspsr_lib.sr import verdicts as vd
 from graspsr_lib.sr.embsr import embsr_chain
+from graspsr_lib.sr.training import CONVERGENCE_RULE
 from graspsr_lib.sr.upscale import export_chains, register_chains
 
 run = open_run("04_div2k_sr", output_dir, profile)
@@ -351,7 +352,7 @@ named = {**models.track1, **{f"edsr_x{s}": m for s, m in models.edsr.items()},
 modules = tables.module_table(named, cached_before, roles)
 run.write_table(modules, "modules", sources=["sr_train"],
                 caption="Trained modules: size, training, convergence of the validation PSNR, fingerprint, origin.",
-                protocol=recorded)
+                protocol={"convergence_rule": CONVERGENCE_RULE, **recorded})
 curves = srfig.curve_panels(named, roles)
 if any(points for panel in curves.values() for _, points in panel):
     run.write_figure(srfig.learning_curves_figure(curves), "fig_learning_curves", sources=["sr_train"],

@@ -96,6 +96,7 @@ from graspsr_lib.sr import findings, tables
 from graspsr_lib.sr import track_evaluation as te
 from graspsr_lib.sr import verdicts as vd
 from graspsr_lib.sr.embsr import DEGRADED_TRACKS, embsr_chain, train_track
+from graspsr_lib.sr.training import CONVERGENCE_RULE
 
 run = open_run("05_ntire2018_tracks", output_dir, profile)
 run.set_seed(seed)
@@ -293,7 +294,7 @@ from_04 = [n for n in [*models.track1, "edsr_x4", "edsr_x8", "dn_mild"] if n in 
 retrained = modules_table[modules_table["module"].isin(from_04) & (modules_table["origin"] != "cache")]["module"]
 reuse = ("all of 04_div2k_sr's modules came from the cache" if retrained.empty else
          f"trained here (not found in the cache): {', '.join(retrained)}")
-run.write_table(modules_table, "modules", sources=["sr_train"], protocol=recorded,
+run.write_table(modules_table, "modules", sources=["sr_train"], protocol={"convergence_rule": CONVERGENCE_RULE, **recorded},
                 caption="Modules of Fig 3.1 used here: five long trainings, four recycled; convergence of the validation "
                         "PSNR; origin cache or this run.",
                 verdicts={"reuses the modules of 04_div2k_sr": reuse,
