@@ -11,7 +11,9 @@ depth, needed by RG-D detectors, as a float TIFF in metres (Cornell's ``d.tiff``
 millimetres; it must be finite (holes as 0) and the size of the image.
 
 Only the centred 360x360 window of a larger image is searched: grasps outside it are never found (the
-JSON's ``window`` gives the searched region in image pixels and says so).
+JSON's ``window`` gives the searched region in image pixels and says so). A predicted centre that falls
+outside the image (the offset reparametrisation lets a cell at the border predict one) is moved onto the
+image's edge, keeping its angle and size (:func:`clip_to_image`).
 
 Default checkpoint: ``results/default/03_cornell_grasp_detection/ours360.pt``, the default profile's
 Ours(360) (Darknet-19, offset, RGB), committed with its provenance and its cache key. Checkpoints are read
@@ -37,6 +39,7 @@ from graspsr_lib.grasp.crop import CROP_SIZE_PX, CropWindow, evaluation_crop
 from graspsr_lib.grasp.detector import GraspDetector, load_checkpoint
 from graspsr_lib.grasp.encoding import STRIDE_PX
 from graspsr_lib.grasp.inference import Detections, detect_in_window
+from graspsr_lib.grasp.rectangles import grasp_to_corners
 from graspsr_lib.common.atomic import atomic_write_bytes, atomic_write_text
 from graspsr_lib.common.cache import staleness
 
@@ -144,14 +147,37 @@ def detection_window(shape: tuple[int, int], input_size: int) -> CropWindow:
     return evaluation_crop(shape, size=size, output_size=scaled)
 
 
+def clip_to_image(detections: Detections, shape: tuple[int, int]) -> tuple[Detections, np.ndarray]:
+    """The grasps with their centres clipped into the image of ``shape`` ``(H, W)``, and which were clipped.
+
+    Coordinates are continuous image pixels (the image spans ``[0, W] x [0, H]``, pixel ``(i, j)`` centred
+    at ``(j + 0.5, i + 0.5)``); a centre outside is moved to the nearest point of that rectangle, angle,
+    opening and plate kept, corners recomputed. Returns ``(detections, clipped (K,) bool)``; probabilities
+    and order are unchanged.
+    """
+    height, width = shape
+    grasps = np.array(detections.grasps, dtype=np.float64, copy=True).reshape(-1, 5)
+    centres = grasps[:, :2].copy()
+    grasps[:, 0] = np.clip(grasps[:, 0], 0.0, float(width))
+    grasps[:, 1] = np.clip(grasps[:, 1], 0.0, float(height))
+    clipped = np.any(grasps[:, :2] != centres, axis=1)
+    corners = np.array(detections.corners, dtype=np.float64, copy=True).reshape(-1, 4, 2)
+    if clipped.any():
+        corners[clipped] = grasp_to_corners(grasps[clipped])
+    return Detections(corners=corners, grasps=grasps, probability=detections.probability), clipped
+
+
 def detect_image(model: Any, rgb: np.ndarray, depth: np.ndarray | None, *, k: int = 5) -> Detections:
-    """The ``k`` most probable grasps (after NMS) of ``model`` on an image, in image pixels (``model``: a
-    :class:`GraspDetector` or an :class:`graspsr_lib.grasp.export.OnnxDetector`)."""
+    """The ``k`` most probable grasps (after NMS) of ``model`` on an image, in image pixels, centres clipped
+    into the image (:func:`clip_to_image`; ``model``: a :class:`GraspDetector` or an
+    :class:`graspsr_lib.grasp.export.OnnxDetector`)."""
     if model.config.channels == "rgd" and depth is None:
         raise ValueError("this checkpoint is an RG-D detector: pass the DEPTH file as well")
     window = detection_window(rgb.shape[:2], model.config.input_size[0])
-    return detect_in_window(model, rgb, depth if depth is not None else np.zeros(rgb.shape[:2], np.float32), window,
-                            k=k)
+    found = detect_in_window(model, rgb, depth if depth is not None else np.zeros(rgb.shape[:2], np.float32),
+                             window, k=k)
+    return clip_to_image(found, rgb.shape[:2])[0]
+
 
 
 def detections_json(detections: Detections, *, image: Path, checkpoint: Path, model: GraspDetector,

@@ -273,3 +273,33 @@ def test_the_committed_ours360_loads_safely() -> None:
     if CACHE_KEY_ENTRY not in committed.extra:  # written before weights carried their key: a warning, not a refusal
         assert [str(w.message) for w in caught] == committed.warnings
         assert "records no cache key" in committed.warnings[0] and REGENERATE_COMMAND in committed.warnings[0]
+
+
+def test_grasp_centres_are_clipped_to_the_image() -> None:
+    from graspsr_lib.grasp.detect import clip_to_image
+    from graspsr_lib.grasp.inference import Detections
+    from graspsr_lib.grasp.rectangles import grasp_to_corners
+
+    grasps = np.array([[50.0, 40.0, 0.3, 30.0, 10.0],     # inside: unchanged
+                       [-12.0, 40.0, 0.5, 30.0, 10.0],    # left of the image
+                       [700.0, 500.0, 1.0, 20.0, 8.0],    # beyond the bottom-right corner
+                       [320.0, -0.5, -0.2, 25.0, 12.0]])  # just above the top
+    found = Detections(grasp_to_corners(grasps), grasps, np.array([0.9, 0.8, 0.7, 0.6]))
+    clipped, which = clip_to_image(found, (480, 640))
+    assert which.tolist() == [False, True, True, True]
+    np.testing.assert_allclose(clipped.grasps[:, :2], [[50.0, 40.0], [0.0, 40.0], [640.0, 480.0], [320.0, 0.0]])
+    np.testing.assert_array_equal(clipped.grasps[:, 2:], grasps[:, 2:])  # angle and size kept
+    np.testing.assert_allclose(clipped.corners, grasp_to_corners(clipped.grasps))
+    np.testing.assert_array_equal(clipped.probability, found.probability)
+    np.testing.assert_array_equal(grasps[1], [-12.0, 40.0, 0.5, 30.0, 10.0])  # the input is not modified
+
+
+def test_detect_never_reports_a_centre_outside_the_image(tmp_path: Path, checkpoints: dict[str, Path]) -> None:
+    # a small image (used whole): border cells of a detector with random biases predict centres beyond it
+    rgb = _image(64, 96, seed=3)
+    path = _write_rgb(tmp_path / "small.png", rgb)
+    assert _detect(path, "--checkpoint", checkpoints["rgb224"], "--out-dir", tmp_path / "out", "--top-k", "20") == 0
+    grasps = json.loads((tmp_path / "out" / "small_grasps.json").read_text())["grasps"]
+    assert grasps
+    for g in grasps:
+        assert 0.0 <= g["x"] <= 96.0 and 0.0 <= g["y"] <= 64.0
