@@ -33,6 +33,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from graspsr_lib.common.cache import Cache, CacheKey
+from graspsr_lib.common.precision import resolve_bf16
 from graspsr_lib.grasp.backbones import check_width, scaled_channels
 from graspsr_lib.grasp.baseline_training import (
     PreloadedSample,
@@ -79,9 +80,11 @@ class MultiGraspConfig:
     flips: bool = True
     coord_weight: float = 5.0
     channels_last: bool = True
-    bf16: bool = True
+    bf16: bool | str = "auto"
 
     def __post_init__(self) -> None:
+        # resolved here (CPU: "auto" is bf16 only with native bf16) so as_dict() and the cache key hold it
+        object.__setattr__(self, "bf16", resolve_bf16(self.bf16, name="MultiGraspConfig.bf16"))
         check_width(self.width_mult)
         if self.input_size % STRIDE_PX or self.input_size < STRIDE_PX:
             raise ValueError(f"input_size: expected a multiple of {STRIDE_PX} pixels, got {self.input_size}")

@@ -72,6 +72,7 @@ from graspsr_lib.common.distributed import (
 )
 from graspsr_lib.common.checkpoints import load_checkpoint as load_plain_checkpoint
 from graspsr_lib.common.checkpoints import save_checkpoint as save_plain_checkpoint
+from graspsr_lib.common.precision import resolve_bf16
 from graspsr_lib.common.provenance import sha256_file
 
 CHECKPOINT_NAME = "last.pt"
@@ -148,8 +149,11 @@ class TrainConfig:
 
     ``epochs`` passes over the training images, ``batch_size`` images per step, Adam with
     ``learning_rate`` (cosine decay to 5% over the epochs after ``warmup_epochs`` of linear warm-up) and
-    ``weight_decay``; ``bf16`` autocast and ``channels_last`` memory layout (both much faster on CPUs with
-    AMX); ``selection_jaccard``: the Jaccard threshold of the validation accuracy that selects the epoch.
+    ``weight_decay``; ``bf16`` autocast (``True``, ``False`` or ``"auto"``: bf16 only on a CPU with native
+    bf16, see :func:`graspsr_lib.common.precision.resolve_bf16`; resolved when the config is made, so
+    ``as_dict()`` and the cache key hold the precision actually used; for a CUDA run resolve with
+    ``device="cuda"`` and pass the bool) and ``channels_last`` memory layout; ``selection_jaccard``: the
+    Jaccard threshold of the validation accuracy that selects the epoch.
     """
 
     epochs: int = 30
@@ -160,11 +164,12 @@ class TrainConfig:
     seed: int = 0
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     loss: LossConfig = field(default_factory=LossConfig)
-    bf16: bool = False
+    bf16: bool | str = False
     channels_last: bool = True
     selection_jaccard: float = 0.25
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "bf16", resolve_bf16(self.bf16, name="TrainConfig.bf16"))
         for name in ("epochs", "batch_size"):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or value < 1:

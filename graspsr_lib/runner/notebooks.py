@@ -295,8 +295,12 @@ def check_value(parameter: Parameter, value: Any, *, where: str) -> Any:
     """``value`` coerced to the parameter's type, finite, and inside its declared range or choices.
 
     Raises :class:`NotebookError` naming ``where`` (the notebook and origin), the parameter, the value and
-    the declared range.
+    the declared range. A YAML bool (``true``/``false``) given to a ``str`` parameter whose choices list
+    ``true`` and ``false`` (a tri-state such as ``bf16: auto``) is read as that word.
     """
+    if isinstance(value, bool) and parameter.type_name == "str" and parameter.constraint is not None \
+            and {"true", "false"} <= set(parameter.constraint.choices):
+        value = "true" if value else "false"
     value = coerce(parameter.name, parameter.type_name, value, where=where)
     if _non_finite(value):
         raise NotebookError(f"{where}: parameter {parameter.name!r} = {value!r}: expected a finite number "
