@@ -75,6 +75,7 @@ def train_val_test(
     *,
     seed: int,
     object_ids: Sequence[int] | np.ndarray | None = None,
+    min_val_images: int = 0,
 ) -> SplitIndices:
     """Test = ``folds[test_fold]``; validation = a seeded ``val_fraction`` of the other folds; rest = train.
 
@@ -82,7 +83,14 @@ def train_val_test(
     (aligned with the positions) the validation part takes whole objects (a ``val_fraction`` share of the
     training objects, at least one), keeping train and validation disjoint by object as the object-wise
     protocol requires; without it, a share of the training images.
+
+    ``min_val_images``: when that share holds fewer images, more are taken in the same seeded order (whole
+    objects with ``object_ids``, images without) until the validation part holds at least that many, always
+    leaving at least one object (one image) for training. ``0`` (the default) gives exactly the
+    ``val_fraction`` split, so every split made before this option is unchanged.
     """
+    if isinstance(min_val_images, bool) or not isinstance(min_val_images, (int, np.integer)) or min_val_images < 0:
+        raise ValueError(f"min_val_images={min_val_images!r}; expected an integer >= 0")
     if not 0 <= test_fold < len(folds):
         raise ValueError(f"test_fold={test_fold}; expected 0 <= test_fold < {len(folds)}")
     if not 0.0 <= val_fraction < 1.0:
@@ -92,13 +100,19 @@ def train_val_test(
     rng = np.random.default_rng(seed)
     if object_ids is None:
         n_val = int(round(val_fraction * len(pool)))
+        n_val = max(n_val, min(min_val_images, len(pool) - 1))
         is_val = np.zeros(len(pool), dtype=bool)
         is_val[rng.permutation(len(pool))[:n_val]] = True
     else:
         objects = np.asarray(object_ids, dtype=np.int64)[pool]
         train_objects = np.unique(objects)
         n_val = max(1, int(round(val_fraction * len(train_objects)))) if val_fraction > 0 else 0
-        is_val = np.isin(objects, rng.permutation(train_objects)[:n_val])
+        order = rng.permutation(train_objects)
+        if min_val_images > 0:
+            images_of = np.array([np.count_nonzero(objects == o) for o in order])
+            enough = int(np.searchsorted(np.cumsum(images_of), min_val_images)) + 1  # objects to reach the minimum
+            n_val = max(n_val, min(enough, len(order) - 1))
+        is_val = np.isin(objects, order[:n_val])
     return SplitIndices(train=pool[~is_val], val=pool[is_val], test=test)
 
 

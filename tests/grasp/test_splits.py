@@ -119,3 +119,31 @@ def test_train_val_test_by_object() -> None:
         train_val_test(folds, 5, 0.1, seed=0)
     with pytest.raises(ValueError, match="val_fraction=1.0"):
         train_val_test(folds, 0, 1.0, seed=0)
+
+
+def test_min_val_images_takes_more_whole_objects_from_the_training_folds_only() -> None:
+    ids, objects = _synthetic()
+    folds = object_wise_folds(ids, objects, k=5, seed=0)
+    base = train_val_test(folds, 0, 0.05, seed=1, object_ids=objects)
+    assert np.array_equal(train_val_test(folds, 0, 0.05, seed=1, object_ids=objects, min_val_images=0).val, base.val)
+    wanted = len(base.val) + 25
+    grown = train_val_test(folds, 0, 0.05, seed=1, object_ids=objects, min_val_images=wanted)
+    assert len(grown.val) >= wanted
+    assert set(objects[base.val].tolist()) < set(objects[grown.val].tolist()), "the same seeded order, extended"
+    np.testing.assert_array_equal(grown.test, base.test)  # the test fold is untouched
+    check_disjoint_by_object([grown.train, grown.val, grown.test], objects)
+    _assert_partition([grown.train, grown.val, grown.test], len(ids))
+    # no object more than needed: the validation objects are a prefix of the seeded order of the training
+    # objects, and without its last object the minimum is not reached
+    order = np.random.default_rng(1).permutation(np.unique(objects[np.concatenate([grown.train, grown.val])]))
+    n_val = len(set(objects[grown.val].tolist()))
+    assert set(order[:n_val].tolist()) == set(objects[grown.val].tolist())
+    assert np.isin(objects, order[:n_val - 1]).sum() < wanted
+    # a minimum above the training images leaves one object for training
+    most = train_val_test(folds, 0, 0.05, seed=1, object_ids=objects, min_val_images=10**6)
+    assert len(set(objects[most.train].tolist())) == 1 and len(most.train) > 0
+    # image-wise: images instead of objects
+    image_folds = image_wise_folds(ids, k=5, seed=0)
+    assert len(train_val_test(image_folds, 0, 0.01, seed=2, min_val_images=30).val) == 30
+    with pytest.raises(ValueError, match=r"min_val_images=-1; expected an integer >= 0"):
+        train_val_test(folds, 0, 0.1, seed=0, object_ids=objects, min_val_images=-1)
