@@ -9,10 +9,10 @@ resized) with the rectangle metric at Jaccard 25/30/35/40% and angle < 30 degree
 inside the crop are not scored and are counted. A row's accuracy is the mean over the folds run, its spread
 the standard deviation over them (``ddof = 1``; 0 folds -> not run, 1 fold -> no spread).
 
-Claims are judged on paired folds (the rows of a claim share their folds): the mean of the per-fold
-differences at the judged threshold against their standard deviation. ``supported`` when the mean
-difference is positive and exceeds that spread, ``contradicted`` when it is negative and exceeds it,
-``not resolved`` otherwise (also with fewer than two shared folds).
+Every fold's training is judged converged or not (:mod:`graspsr_lib.grasp.convergence`: validation plateau
+and at least 20 points above the trivial baseline of the same fold); every test image's outcome is kept
+(:func:`image_outcomes`), so that the claims are judged on paired per-image outcomes
+(:mod:`graspsr_lib.grasp.claims`, McNemar's test).
 
 Trivial baseline: the crop-centre grasp with the mean opening and plate length and the most common angle
 class of the training positives (in crop pixels at the row's input size).
@@ -23,7 +23,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -31,10 +31,11 @@ from tqdm.auto import tqdm
 
 from graspsr_lib.common import distributed
 from graspsr_lib.common.cache import Cache
+from graspsr_lib.grasp.convergence import convergence
 from graspsr_lib.grasp.cornell import CornellDataset
 from graspsr_lib.grasp.crop import CROP_SIZE_PX, CroppedSample
 from graspsr_lib.grasp.encoding import N_ANGLE_CLASSES, angle_to_class, class_to_angle
-from graspsr_lib.grasp.metric import THESIS_JACCARD_THRESHOLDS
+from graspsr_lib.grasp.metric import THESIS_JACCARD_THRESHOLDS, rectangle_metric_at_thresholds
 from graspsr_lib.grasp.rectangles import corners_to_grasp
 from graspsr_lib.grasp.splits import SplitIndices, check_disjoint_by_object, image_wise_folds, object_wise_folds, train_val_test
 from graspsr_lib.grasp.training import (
@@ -123,20 +124,24 @@ def row_from_label(label: str) -> RowSpec:
     raise ValueError(f"row {label!r}: expected one of {[r.label() for r in THESIS_ROWS]}")
 
 
-def fold_splits(dataset: CornellDataset, split: Split, *, k: int, seed: int, val_fraction: float) -> list[SplitIndices]:
+def fold_splits(dataset: CornellDataset, split: Split, *, k: int, seed: int, val_fraction: float,
+                min_val_images: int = 0) -> list[SplitIndices]:
     """The ``k`` train/validation/test splits of ``dataset`` (positions); object-wise ones are checked
-    disjoint by object between folds and between train, validation and test."""
+    disjoint by object between folds and between train, validation and test. The validation part is
+    ``val_fraction`` of the training folds, grown to at least ``min_val_images`` images (whole objects
+    object-wise; :func:`~graspsr_lib.grasp.splits.train_val_test`)."""
     if split not in SPLITS:
         raise ValueError(f"split: expected one of {SPLITS}, got {split!r}")
     image_ids = [s.image_id for s in dataset]
     object_ids = np.array([s.object_id for s in dataset])
     if split == "image":
         folds = image_wise_folds(image_ids, k, seed=seed)
-        return [train_val_test(folds, i, val_fraction, seed=seed + i) for i in range(k)]
+        return [train_val_test(folds, i, val_fraction, seed=seed + i, min_val_images=min_val_images) for i in range(k)]
     folds = object_wise_folds(image_ids, object_ids, k, seed=seed)
     out = []
     for i in range(k):
-        parts = train_val_test(folds, i, val_fraction, seed=seed + i, object_ids=object_ids)
+        parts = train_val_test(folds, i, val_fraction, seed=seed + i, object_ids=object_ids,
+                               min_val_images=min_val_images)
         check_disjoint_by_object([parts.train, parts.val, parts.test], object_ids)
         out.append(parts)
     return out
@@ -167,7 +172,8 @@ def _fold_row(split: str, fold: int, label: str, scores: dict[float, float], uns
 
 @dataclass(frozen=True)
 class Plan:
-    """Which (row, split) runs how many folds; ``width_mult`` per backbone; the training config."""
+    """Which (row, split) runs how many folds; ``width_mult`` per backbone; the training config; the
+    validation part (``val_fraction`` of the training folds, at least ``min_val_images`` images)."""
 
     folds: dict[tuple[str, str], int]
     width_mult: dict[str, float]
@@ -176,6 +182,7 @@ class Plan:
     val_fraction: float = 0.15
     seed: int = 0
     pretrained: dict[str, str] | None = None
+    min_val_images: int = 0
 
     def __post_init__(self) -> None:
         for (label, split), n in self.folds.items():
@@ -186,22 +193,54 @@ class Plan:
                 raise ValueError(f"plan: {n} folds for {label!r} {split}-wise; expected 0..{self.k}")
 
 
+def image_outcomes(grasps: np.ndarray, samples: Sequence[CroppedSample], image_ids: Sequence[int]) -> pd.DataFrame:
+    """One line per test image: ``image_id``, ``scorable`` and ``correct_25`` ... ``correct_40`` (the
+    rectangle metric of its top-1 grasp, ``grasps`` ``(N, 5)`` in crop pixels; ``False`` when not scorable)."""
+    scorable = np.array([s.scorable for s in samples], dtype=bool)
+    frame = pd.DataFrame({"image_id": np.asarray(image_ids, dtype=np.int64), "scorable": scorable})
+    index = np.flatnonzero(scorable)
+    correct = rectangle_metric_at_thresholds(grasps[index], [samples[i].positives for i in index]) if len(index) \
+        else {float(t): np.zeros(0, bool) for t in THESIS_JACCARD_THRESHOLDS}
+    for t, column in THRESHOLD_COLUMNS.items():
+        values = np.zeros(len(samples), dtype=bool)
+        values[index] = correct[float(t)]
+        frame[f"correct_{column}"] = values
+    return frame
+
+
+class CrossValidation(NamedTuple):
+    """What :func:`cross_validate` returns: ``per_fold`` (one line per split, fold and row, the trivial
+    baseline included, with ``converged`` and ``convergence_reason`` for the rows), the trained ``models``
+    by ``(row label, split, fold)``, and ``outcomes`` (one line per split, fold, row and test image, see
+    :func:`image_outcomes`)."""
+
+    per_fold: pd.DataFrame
+    models: dict[tuple[str, str, int], TrainedDetector]
+    outcomes: pd.DataFrame
+
+
 def cross_validate(dataset: CornellDataset, images: dict[int, LoadedImage], plan: Plan,
                    cache_root: Cache | Path, *,
                    device: str = "cpu", progress: bool = True,
-                   fold_parallel: bool = False) -> tuple[pd.DataFrame, dict[tuple[str, str, int], TrainedDetector]]:
-    """Train and score every fold of ``plan``; returns one row per (split, fold, row) plus the trivial
-    baseline per (split, fold), and the trained models by ``(row label, split, fold)``.
+                   fold_parallel: bool = False) -> CrossValidation:
+    """Train and score every fold of ``plan``; returns (:class:`CrossValidation`) one row per (split, fold,
+    row) plus the trivial baseline per (split, fold), the trained models by ``(row label, split, fold)`` and
+    every test image's outcome. Each fold's training is judged by
+    :func:`~graspsr_lib.grasp.convergence.convergence` on its validation curve at the selection threshold
+    and its test score against the fold's trivial baseline, both at that threshold.
 
     ``cache_root``: the model cache (a ``Cache`` or its root folder) of :func:`cached_detector`.
     Under ``torchrun`` each training is data parallel over the ranks; with ``fold_parallel`` the
     trainings are instead shared out round robin (:func:`graspsr_lib.common.distributed.run_scheduled`),
     each trained once, alone on its rank, into the shared cache; then every rank scores the folds from the
     cache (the same rows on every rank)."""
-    rows, models = [], {}
+    rows, models, outcomes = [], {}, []
     jobs = [(label, split, fold) for (label, split), n in plan.folds.items() for fold in range(n)]
-    splits = {s: fold_splits(dataset, s, k=plan.k, seed=plan.seed, val_fraction=plan.val_fraction)
+    splits = {s: fold_splits(dataset, s, k=plan.k, seed=plan.seed, val_fraction=plan.val_fraction,
+                             min_val_images=plan.min_val_images)
               for s in SPLITS if any(j[1] == s for j in jobs)}
+    selection = plan.config.selection_jaccard
+    trivial: dict[tuple[str, int], float] = {}
 
     def train_fold(job: tuple[str, str, int]) -> TrainedDetector:
         label, split, fold = job
@@ -220,6 +259,7 @@ def cross_validate(dataset: CornellDataset, images: dict[int, LoadedImage], plan
         for fold in used:
             train, test = [images[int(i)] for i in parts[fold].train], [images[int(i)] for i in parts[fold].test]
             scores, unscorable = score_trivial(train, test, CROP_SIZE_PX)
+            trivial[(split, fold)] = scores[selection]
             rows.append(_fold_row(split, fold, "trivial baseline", scores, unscorable, len(test), {}))
     for label, split, fold in tqdm(jobs, desc="Table 2.1 folds", disable=not progress):
         row = row_from_label(label)
@@ -230,16 +270,29 @@ def cross_validate(dataset: CornellDataset, images: dict[int, LoadedImage], plan
         grasps = predict_top1(trained.model, test, row.channels, bf16=plan.config.bf16,
                               channels_last=plan.config.channels_last)
         scores, unscorable = accuracy(grasps, test)
+        curve_column = f"val_{THRESHOLD_COLUMNS[selection]}"
+        curve = trained.history[curve_column].to_numpy(float) if curve_column in trained.history else np.zeros(0)
+        verdict = convergence(curve, scores[selection], trivial[(split, fold)])
         rows.append(_fold_row(split, fold, label, scores, unscorable, len(test), {
             "width_mult": width, "best_epoch": trained.record["best_epoch"],
+            "epochs_done": int(trained.record.get("epochs_done", len(trained.history))),
             "train_seconds": trained.record["train_seconds"], "from_cache": trained.record["from_cache"],
-            "pretrained": trained.record["pretrained"], "model_key": trained.record["key"]}))
+            "pretrained": trained.record["pretrained"], "model_key": trained.record["key"],
+            "converged": verdict.converged, "convergence_reason": verdict.reason,
+            "plateau_gain_points": verdict.plateau_gain, "margin_over_trivial_points": verdict.margin}))
+        outcomes.append(image_outcomes(grasps, test, [images[int(i)].image_id for i in parts.test]).assign(
+            split=split, fold=fold, row=label))
         models[(label, split, fold)] = trained
-    return pd.DataFrame(rows), models
+    order = ["split", "fold", "row", "image_id"]
+    outcome_frame = pd.concat(outcomes, ignore_index=True) if outcomes else pd.DataFrame(columns=order + ["scorable"])
+    outcome_frame = outcome_frame[order + [c for c in outcome_frame.columns if c not in order]]
+    return CrossValidation(pd.DataFrame(rows), models, outcome_frame)
 
 
 def summarise(per_fold: pd.DataFrame) -> pd.DataFrame:
-    """Mean and standard deviation over folds per (row, split) and threshold, with the fold count."""
+    """Mean and standard deviation over folds per (row, split) and threshold, with the fold count; where
+    ``per_fold`` has a ``converged`` column, ``converged`` (every fold converged; ``None`` for the trivial
+    baseline, which is not trained) and ``not_converged_folds`` (their fold numbers)."""
     columns = list(THRESHOLD_COLUMNS.values())
     out = []
     for (label, split), group in per_fold.groupby(["row", "split"], sort=False):
@@ -247,37 +300,12 @@ def summarise(per_fold: pd.DataFrame) -> pd.DataFrame:
         for c in columns:
             entry[f"{c}_mean"] = float(group[c].mean())
             entry[f"{c}_std"] = float(group[c].std(ddof=1)) if len(group) > 1 else math.nan
+        if "converged" in group:
+            judged = group[group["converged"].notna()]
+            failed = judged[~judged["converged"].astype(bool)]
+            entry["converged"] = None if judged.empty else failed.empty
+            entry["not_converged_folds"] = [int(f) for f in failed["fold"]]
         out.append(entry)
-    return pd.DataFrame(out)
-
-
-def judge_claims(per_fold: pd.DataFrame, *, split: str = "object", threshold: float = 0.25) -> pd.DataFrame:
-    """Each of :data:`CLAIMS` judged on paired folds (see the module docstring); one line per row pair and
-    the claim's verdict (``supported`` only when every pair is)."""
-    column = THRESHOLD_COLUMNS[threshold]
-    data = per_fold[per_fold["split"] == split]
-    out = []
-    for claim in CLAIMS:
-        verdicts = []
-        for better, worse in claim.pairs:
-            a = data[data["row"] == better.label()].set_index("fold")[column]
-            b = data[data["row"] == worse.label()].set_index("fold")[column]
-            shared = sorted(set(a.index) & set(b.index))
-            diff = (a.loc[shared] - b.loc[shared]).to_numpy(dtype=float)
-            mean = float(diff.mean()) if len(diff) else math.nan
-            spread = float(diff.std(ddof=1)) if len(diff) > 1 else math.nan
-            if len(diff) < 2 or not abs(mean) > spread:
-                verdict = "not resolved"
-            else:
-                verdict = "supported" if mean > 0 else "contradicted"
-            verdicts.append(verdict)
-            out.append({"claim": claim.name, "better": better.label(), "worse": worse.label(), "split": split,
-                        "threshold": column, "shared_folds": len(diff), "mean_difference": mean,
-                        "spread_of_difference": spread, "pair_verdict": verdict})
-        overall = ("supported" if all(v == "supported" for v in verdicts)
-                   else "contradicted" if any(v == "contradicted" for v in verdicts) else "not resolved")
-        for entry in out[-len(claim.pairs):]:
-            entry["claim_verdict"] = overall
     return pd.DataFrame(out)
 
 
@@ -289,23 +317,26 @@ def transfer_scores(trained: TrainedDetector, row: RowSpec, real: Sequence[Loade
     return accuracy(grasps, samples)
 
 
-def whole_dataset_split(dataset: CornellDataset, *, val_fraction: float, seed: int) -> SplitIndices:
-    """All images for training except a seeded ``val_fraction`` of the objects held out for model selection
-    (no test part: the test data is elsewhere, e.g. real images)."""
+def whole_dataset_split(dataset: CornellDataset, *, val_fraction: float, seed: int,
+                        min_val_images: int = 0) -> SplitIndices:
+    """All images for training except a seeded ``val_fraction`` of the objects (grown to at least
+    ``min_val_images`` images) held out for model selection (no test part: the test data is elsewhere,
+    e.g. real images)."""
     object_ids = np.array([s.object_id for s in dataset])
     folds = [np.arange(len(dataset)), np.zeros(0, dtype=np.int64)]
-    parts = train_val_test(folds, 1, val_fraction, seed=seed, object_ids=object_ids)
+    parts = train_val_test(folds, 1, val_fraction, seed=seed, object_ids=object_ids, min_val_images=min_val_images)
     check_disjoint_by_object([parts.train, parts.val], object_ids)
     return parts
 
 
 def transfer_detector(row: RowSpec, dataset: CornellDataset, images: dict[int, LoadedImage], config: TrainConfig,
                       width_mult: float, cache_root: Cache | Path, *, val_fraction: float, seed: int,
-                      pretrained: str | None = None, device: str = "cpu", progress: bool = True) -> TrainedDetector:
+                      pretrained: str | None = None, device: str = "cpu", progress: bool = True,
+                      min_val_images: int = 0) -> TrainedDetector:
     """``row`` trained on the whole ``dataset`` (see :func:`whole_dataset_split`), kept in the model cache
     ``cache_root`` (see :func:`cached_detector`): the models of the transfer experiment, which the robot
     trials reuse."""
-    parts = whole_dataset_split(dataset, val_fraction=val_fraction, seed=seed)
+    parts = whole_dataset_split(dataset, val_fraction=val_fraction, seed=seed, min_val_images=min_val_images)
     return cached_detector(row.detector(width_mult, pretrained), config, dataset, parts.train, parts.val,
                            cache_root, images=images, device=device, progress=progress)
 

@@ -1,11 +1,13 @@
 """Chapter II figures: Fig 2.6 (Cornell-format images with their rectangles), Fig 2.8 (one image, the
-detections of several settings) and Fig 1.2 left (multigrasp on a multi-object image)."""
+detections of several settings), Fig 1.2 left (multigrasp on a multi-object image) and the learning curves
+of the Table 2.1 trainings."""
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
 
 import numpy as np
+import pandas as pd
 from matplotlib.figure import Figure
 
 from graspsr_lib.grasp.cornell import CornellSample
@@ -71,3 +73,43 @@ def multigrasp_figure(rgb: np.ndarray, corners: np.ndarray, probability: np.ndar
                 va="center")
     ax.set_title(title, fontsize=8)
     return fig
+
+
+def learning_curves_figure(curves: pd.DataFrame, *, split: str = "object", column: str = "val_25",
+                           width_in: float = 6.5, height_in: float = 3.6) -> Figure:
+    """Validation accuracy (%) against epoch: one line per row (the mean over its folds of ``split``), each
+    fold's own curve thin in the same colour.
+
+    ``curves``: :func:`graspsr_lib.grasp.convergence.learning_curves` (columns ``row``, ``split``, ``fold``,
+    ``epoch`` and ``column``). ``ValueError`` naming what is missing when ``split`` has no curves.
+    """
+    missing = [c for c in ("row", "split", "fold", "epoch", column) if c not in curves.columns]
+    if missing:
+        raise ValueError(f"learning_curves_figure: curves lack the columns {missing}")
+    data = curves[curves["split"] == split]
+    if data.empty:
+        raise ValueError(f"learning_curves_figure: no {split}-wise curves (splits present: "
+                         f"{sorted(curves['split'].unique())})")
+    fig, ax = new_figure(width_in, height_in)
+    colours = plt_colours(data["row"].nunique())
+    for colour, (label, group) in zip(colours, data.groupby("row", sort=False)):
+        for _, fold in group.groupby("fold"):
+            ax.plot(fold["epoch"], fold[column], color=colour, linewidth=0.6, alpha=0.35)
+        mean = group.groupby("epoch")[column].mean()
+        ax.plot(mean.index, mean.to_numpy(), color=colour, linewidth=1.6,
+                label=f"{label} ({group['fold'].nunique()} fold{'s' if group['fold'].nunique() > 1 else ''})")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel(f"validation accuracy (%), Jaccard {column.removeprefix('val_')}%")
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6, loc="best")
+    ax.set_title(f"Learning curves, {split}-wise", fontsize=8)
+    return fig
+
+
+def plt_colours(n: int) -> list[tuple[float, float, float, float]]:
+    """``n`` distinct colours (tab10, then tab20 for more than 10)."""
+    from matplotlib import colormaps
+
+    cmap = colormaps["tab10" if n <= 10 else "tab20"]
+    return [cmap(i % cmap.N) for i in range(n)]

@@ -1,4 +1,5 @@
-"""Table 2.1 experiments: folds disjoint by object, trivial baseline, claim rule, summaries, plan checks."""
+"""Table 2.1 experiments: folds disjoint by object, trivial baseline, summaries, convergence per fold, plan checks
+(the claim rule: tests/grasp/test_claims.py)."""
 from __future__ import annotations
 
 import math
@@ -84,8 +85,8 @@ def test_a_split_leaking_an_object_is_refused(monkeypatch: pytest.MonkeyPatch) -
 
     real = ex.train_val_test
 
-    def corrupted(folds, test_fold, val_fraction, *, seed, object_ids=None):
-        p = real(folds, test_fold, val_fraction, seed=seed, object_ids=object_ids)
+    def corrupted(folds, test_fold, val_fraction, *, seed, object_ids=None, min_val_images=0):
+        p = real(folds, test_fold, val_fraction, seed=seed, object_ids=object_ids, min_val_images=min_val_images)
         return SplitIndices(np.append(p.train, p.test[0]), p.val, p.test)  # a test image also trained on
 
     monkeypatch.setattr(ex, "train_val_test", corrupted)
@@ -130,58 +131,6 @@ def _per_fold(rows: dict[ex.RowSpec, dict[int, float]], split: str = "object") -
                           "40": v - 3.0} for row, values in rows.items() for fold, v in values.items()])
 
 
-def _verdicts(claims: pd.DataFrame) -> dict[tuple[str, str, str], str]:
-    return {(r.claim, r.better, r.worse): r.pair_verdict for r in claims.itertuples()}
-
-
-def test_judge_claims_rule() -> None:
-    frame = pd.concat([
-        _per_fold({
-            ex.OURS_360: {0: 90.0, 1: 92.0, 2: 94.0},
-            NO_OFFSET: {0: 80.0, 1: 83.0, 2: 84.0, 3: 99.0},  # fold 3 has no partner: ignored
-            ex.OURS_224: {0: 95.0, 1: 96.0, 2: 97.0},
-            ALEXNET: {0: 70.0, 1: 71.0, 2: 72.0},
-            RESNET: {0: 72.0, 1: 75.0, 2: 70.0},
-        }),
-        _per_fold({ex.OURS_360: {0: 10.0, 1: 10.0}, NO_OFFSET: {0: 90.0, 1: 95.0}}, split="image"),
-    ], ignore_index=True)
-    claims = ex.judge_claims(frame, split="object", threshold=0.25)
-    assert len(claims) == 4
-    offset = claims[claims["claim"] == "offset beats no offset"].iloc[0]
-    assert offset["shared_folds"] == 3 and offset["pair_verdict"] == offset["claim_verdict"] == "supported"
-    assert offset["mean_difference"] == pytest.approx(29 / 3)
-    assert offset["spread_of_difference"] == pytest.approx(np.std([10.0, 9.0, 10.0], ddof=1))
-    size = claims[claims["claim"] == "360 beats 224"].iloc[0]
-    assert size["mean_difference"] == pytest.approx(-4.0) and size["spread_of_difference"] == pytest.approx(1.0)
-    assert size["pair_verdict"] == size["claim_verdict"] == "contradicted"
-    backbone = claims[claims["claim"] == "Darknet-19 and ResNet-50 beat AlexNet"]
-    verdicts = _verdicts(claims)
-    assert verdicts[(backbone.iloc[0]["claim"], ex.OURS_360.label(), ALEXNET.label())] == "supported"
-    # ResNet - AlexNet = 2, 4, -2: a small mean (1.3) against a large spread (3.1)
-    assert verdicts[(backbone.iloc[0]["claim"], RESNET.label(), ALEXNET.label())] == "not resolved"
-    assert set(backbone["claim_verdict"]) == {"not resolved"}  # one of two pairs fails: the claim is not supported
-
-    worse_resnet = frame.copy()
-    worse_resnet.loc[(worse_resnet["row"] == RESNET.label()), "25"] = [60.0, 61.0, 61.5]
-    claims = ex.judge_claims(worse_resnet, split="object", threshold=0.25)
-    backbone = claims[claims["claim"] == "Darknet-19 and ResNet-50 beat AlexNet"]
-    assert backbone["pair_verdict"].tolist() == ["supported", "contradicted"]
-    assert set(backbone["claim_verdict"]) == {"contradicted"}
-
-    # one shared fold: never resolved, whatever the difference
-    one_fold = frame[(frame["fold"] == 0) | (frame["split"] == "image")]
-    claims = ex.judge_claims(one_fold, split="object", threshold=0.25)
-    assert set(claims["pair_verdict"]) == {"not resolved"} and set(claims["shared_folds"]) == {1}
-    assert claims["spread_of_difference"].isna().all()
-    # the image-wise rows are judged only when asked for
-    image = ex.judge_claims(frame, split="image", threshold=0.25)
-    offset = image[image["claim"] == "offset beats no offset"].iloc[0]
-    assert offset["pair_verdict"] == "contradicted" and offset["mean_difference"] == pytest.approx(-82.5)
-    # another threshold column
-    at_40 = ex.judge_claims(frame, split="object", threshold=0.40)
-    assert set(at_40["threshold"]) == {"40"}
-
-
 def test_summarise_mean_and_spread() -> None:
     frame = _per_fold({ex.OURS_360: {0: 90.0, 1: 92.0, 2: 97.0}, ALEXNET: {0: 70.0}})
     summary = ex.summarise(frame).set_index("row")
@@ -191,6 +140,16 @@ def test_summarise_mean_and_spread() -> None:
     assert ours["25_std"] == pytest.approx(np.std([90.0, 92.0, 97.0], ddof=1))
     alex = summary.loc[ALEXNET.label()]
     assert alex["folds"] == 1 and alex["25_mean"] == 70.0 and math.isnan(alex["25_std"])
+    assert "converged" not in summary.columns  # no convergence judged: no column
+
+    judged = frame.assign(converged=[True, False, True, True])
+    judged = pd.concat([judged, pd.DataFrame([{"split": "object", "fold": 0, "row": "trivial baseline", "25": 5.0,
+                                               "30": 5.0, "35": 5.0, "40": 5.0, "converged": None}])], ignore_index=True)
+    summary = ex.summarise(judged).set_index("row")
+    assert not summary.loc[ex.OURS_360.label(), "converged"]
+    assert summary.loc[ex.OURS_360.label(), "not_converged_folds"] == [1]
+    assert bool(summary.loc[ALEXNET.label(), "converged"]) and summary.loc[ALEXNET.label(), "not_converged_folds"] == []
+    assert summary.loc["trivial baseline", "converged"] is None
 
 
 def test_plan_and_row_labels_are_checked() -> None:
@@ -232,13 +191,14 @@ def test_cross_validate_selects_on_validation_folds_only(monkeypatch: pytest.Mon
 
     def fake_cached(spec, config, dataset_, train_indices, val_indices, cache_root, **kwargs):
         calls.append((spec, np.asarray(train_indices), np.asarray(val_indices)))
-        return TrainedDetector(model, pd.DataFrame(), {"best_epoch": 1, "train_seconds": 0.0, "from_cache": False,
-                                                       "pretrained": False, "key": f"key{len(calls)}"})
+        return TrainedDetector(model, pd.DataFrame({"epoch": [1, 2, 3, 4], "val_25": [5.0, 5.0, 5.0, 5.0]}),
+                               {"best_epoch": 1, "train_seconds": 0.0, "from_cache": False,
+                                "pretrained": False, "key": f"key{len(calls)}"})
 
     monkeypatch.setattr(ex, "cached_detector", fake_cached)
     plan = ex.Plan(folds={(ex.OURS_360.label(), "object"): 2, (ex.OURS_224.label(), "image"): 1},
                    width_mult={"darknet19": 0.125}, config=TrainConfig(epochs=1), k=5, val_fraction=0.2, seed=1)
-    per_fold, models = ex.cross_validate(dataset, images, plan, tmp_path, progress=False)
+    per_fold, models, outcomes = ex.cross_validate(dataset, images, plan, tmp_path, progress=False)
     splits = {s: ex.fold_splits(dataset, s, k=5, seed=1, val_fraction=0.2) for s in ex.SPLITS}
     jobs = [(ex.OURS_360, "object", 0), (ex.OURS_360, "object", 1), (ex.OURS_224, "image", 0)]
     assert len(calls) == 3 and set(models) == {(r.label(), s, f) for r, s, f in jobs}
@@ -258,3 +218,26 @@ def test_cross_validate_selects_on_validation_folds_only(monkeypatch: pytest.Mon
     assert rows["25"].between(0.0, 100.0).all() and rows["best_epoch"].tolist() == [1, 1, 1]
     # the trivial baseline's crop-centre grasp is the test images' positive up to the mean size: all correct
     assert (baseline["25"] == 100.0).all()
+    # a flat curve, and no margin over a perfect trivial baseline: no fold converged, with the reason
+    assert not rows["converged"].any() and rows["convergence_reason"].str.contains("at the trivial level").all()
+    assert (rows["plateau_gain_points"] == 0.0).all() and (rows["epochs_done"] == 4).all()
+    np.testing.assert_allclose(rows["margin_over_trivial_points"], rows["25"] - 100.0)
+    # one outcome line per (row, fold, test image), their mean the fold's score
+    assert len(outcomes) == sum(len(splits[r.split][r.fold].test) for r in rows.itertuples())
+    for _, r in rows.iterrows():
+        mine = outcomes[(outcomes["row"] == r["row"]) & (outcomes["split"] == r["split"]) & (outcomes["fold"] == r["fold"])]
+        test = splits[r["split"]][r["fold"]].test
+        assert sorted(mine["image_id"]) == sorted(images[int(i)].image_id for i in test)
+        assert 100.0 * mine.loc[mine["scorable"], "correct_25"].mean() == pytest.approx(r["25"])
+
+
+def test_min_val_images_grows_the_validation_objects_of_every_fold_and_of_the_transfer_split() -> None:
+    dataset = _dataset()
+    plain = ex.fold_splits(dataset, "object", k=3, seed=1, val_fraction=0.1)
+    grown = ex.fold_splits(dataset, "object", k=3, seed=1, val_fraction=0.1, min_val_images=8)
+    for a, b in zip(plain, grown):
+        np.testing.assert_array_equal(a.test, b.test)  # the fold construction rule is untouched
+        assert len(b.val) >= 8 > len(a.val) and set(a.val.tolist()) <= set(b.val.tolist())
+        assert not _objects(dataset, b.val) & (_objects(dataset, b.train) | _objects(dataset, b.test))
+    whole = ex.whole_dataset_split(dataset, val_fraction=0.1, seed=0, min_val_images=8)
+    assert len(whole.val) >= 8 and not _objects(dataset, whole.train) & _objects(dataset, whole.val)
