@@ -220,6 +220,9 @@ def encode_targets(
     ``"best_anchor"`` two ground truths in a cell keep separate slots unless they share a best anchor,
     and under ``"cell"`` the anchors of the cell are shared out by shape. Ground truths left without a
     slot are counted in ``n_unassigned``; those centred off the grid in ``n_outside``.
+
+    Batched: every ground truth of the batch is placed at once (array code, no loop over ground truths);
+    ``tests/grasp/test_encoding_batched.py`` checks it against the former per-ground-truth loop.
     """
     s_h, s_w = (int(v) for v in grid_shape)
     if s_h < 1 or s_w < 1:
@@ -232,48 +235,55 @@ def encode_targets(
     _check_classes(n_angle_classes)
     a_count = 1 if checked is None else len(checked)
     n = len(grasps_per_image)
-    mask = np.zeros((n, a_count, s_h, s_w), dtype=bool)
-    boxes = np.zeros((n, a_count, s_h, s_w, 4), dtype=np.float32)
-    theta = np.zeros((n, a_count, s_h, s_w), dtype=np.float32)
-    angle_class = np.zeros((n, a_count, s_h, s_w), dtype=np.int64)
-    priority = np.full((n, a_count, s_h, s_w), -np.inf)
-    owner = np.full((n, a_count, s_h, s_w), -1, dtype=np.int64)
-    image_grasps: list[np.ndarray] = []
-    n_total = n_outside = n_unassigned = 0
-    for i, rectangles in enumerate(grasps_per_image):
-        grasps = _as_image_grasps(rectangles, i)
-        n_total += len(grasps)
-        cells = grasps.copy()
-        cells[:, [0, 1, 3, 4]] /= stride
-        cells[:, 2] = wrap_angle(cells[:, 2])
-        col, row = np.floor(cells[:, 0]).astype(np.int64), np.floor(cells[:, 1]).astype(np.int64)
-        on_grid = (col >= 0) & (col < s_w) & (row >= 0) & (row < s_h)
-        n_outside += int((~on_grid).sum())
-        cells, col, row = cells[on_grid], col[on_grid], row[on_grid]
-        image_grasps.append(cells)
-        classes = angle_to_class(cells[:, 2], n_angle_classes)
-        for g, (x, y, angle, w, h) in enumerate(cells):
-            if checked is None:
-                slots = np.array([0])
-                scores = np.array([-np.hypot(x - col[g] - 0.5, y - row[g] - 0.5)])
-            else:
-                ious = shape_iou(w, h, checked)
-                slots = np.array([int(np.argmax(ious))]) if assignment == "best_anchor" else np.arange(a_count)
-                scores = ious[slots]
-            for a, score in zip(slots, scores):
-                if score > priority[i, a, row[g], col[g]]:
-                    priority[i, a, row[g], col[g]] = score
-                    owner[i, a, row[g], col[g]] = g
-                    mask[i, a, row[g], col[g]] = True
-                    boxes[i, a, row[g], col[g]] = (x, y, w, h)
-                    theta[i, a, row[g], col[g]] = angle
-                    angle_class[i, a, row[g], col[g]] = classes[g]
-        n_unassigned += len(cells) - len(np.unique(owner[i][owner[i] >= 0]))
+    per_image = [_as_image_grasps(rectangles, i) for i, rectangles in enumerate(grasps_per_image)]
+    counts = np.array([len(g) for g in per_image], dtype=np.int64)
+    n_total = int(counts.sum())
+    # every ground truth of the batch at once, in image order and, within an image, in the order given
+    cells = np.concatenate(per_image) if n_total else np.zeros((0, 5))
+    image_of = np.repeat(np.arange(n, dtype=np.int64), counts)
+    cells[:, [0, 1, 3, 4]] /= stride
+    cells[:, 2] = wrap_angle(cells[:, 2])
+    col, row = np.floor(cells[:, 0]).astype(np.int64), np.floor(cells[:, 1]).astype(np.int64)
+    on_grid = (col >= 0) & (col < s_w) & (row >= 0) & (row < s_h)
+    n_outside = int((~on_grid).sum())
+    cells, col, row, image_of = cells[on_grid], col[on_grid], row[on_grid], image_of[on_grid]
+    image_grasps = [cells[image_of == i] for i in range(n)]
+    classes = angle_to_class(cells[:, 2], n_angle_classes)
+    truth = np.arange(len(cells))
+    # candidate (ground truth, anchor) pairs and the score by which a slot chooses among its candidates
+    if checked is None:
+        cand_truth, cand_anchor = truth, np.zeros(len(cells), dtype=np.int64)
+        score = -np.hypot(cells[:, 0] - col - 0.5, cells[:, 1] - row - 0.5)
+    else:
+        ious = shape_iou(cells[:, 3], cells[:, 4], checked)  # (G, A)
+        if assignment == "best_anchor":
+            cand_truth, cand_anchor = truth, np.argmax(ious, axis=1) if len(cells) else np.zeros(0, np.int64)
+            score = ious[truth, cand_anchor]
+        else:
+            cand_truth, cand_anchor = np.repeat(truth, a_count), np.tile(np.arange(a_count), len(cells))
+            score = ious.reshape(-1)
+    slot = ((image_of[cand_truth] * a_count + cand_anchor) * s_h + row[cand_truth]) * s_w + col[cand_truth]
+    # each slot answers for its best-scoring candidate, the first listed on ties
+    by_slot = np.lexsort((cand_truth, -score, slot))
+    first = np.ones(len(by_slot), dtype=bool)
+    first[1:] = slot[by_slot][1:] != slot[by_slot][:-1]
+    winners = by_slot[first & (score[by_slot] > -np.inf)]
+    won_slot, won_truth = slot[winners], cand_truth[winners]
+    mask = np.zeros(n * a_count * s_h * s_w, dtype=bool)
+    boxes = np.zeros((n * a_count * s_h * s_w, 4), dtype=np.float32)
+    theta = np.zeros(n * a_count * s_h * s_w, dtype=np.float32)
+    angle_class = np.zeros(n * a_count * s_h * s_w, dtype=np.int64)
+    mask[won_slot] = True
+    boxes[won_slot] = cells[won_truth][:, [0, 1, 3, 4]]
+    theta[won_slot] = cells[won_truth, 2]
+    angle_class[won_slot] = classes[won_truth]
+    shape = (n, a_count, s_h, s_w)
+    n_unassigned = len(cells) - len(np.unique(won_truth))
     return GridTargets(
-        mask=torch.from_numpy(mask),
-        boxes=torch.from_numpy(boxes),
-        theta=torch.from_numpy(theta),
-        angle_class=torch.from_numpy(angle_class),
+        mask=torch.from_numpy(mask.reshape(shape)),
+        boxes=torch.from_numpy(boxes.reshape(*shape, 4)),
+        theta=torch.from_numpy(theta.reshape(shape)),
+        angle_class=torch.from_numpy(angle_class.reshape(shape)),
         image_grasps=image_grasps,
         stride=float(stride),
         offset=offset,
