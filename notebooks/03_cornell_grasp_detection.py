@@ -21,8 +21,10 @@
 # * **Table 2.1**: every "ours" row, image-wise and object-wise cross-validation at Jaccard 25/30/35/40%,
 #   mean and spread over the folds run, ms per image and MB, beside the thesis's values; the literature
 #   rows as the thesis reports them.
+# * **Convergence**: every fold's training judged converged or not by a stated rule (validation plateau,
+#   and 20 points above the trivial baseline), its learning curve recorded and drawn.
 # * **The thesis's claims** (offset beats no offset; 360 beats 224; Darknet-19 and ResNet-50 beat
-#   AlexNet) judged on paired object-wise folds.
+#   AlexNet) judged on paired per-image outcomes of the object-wise folds (McNemar's test).
 # * **Transfer**: Ours(360) and Ours(224) trained on the whole rendered dataset, scored on real Cornell
 #   images, beside a trivial baseline and beside cross-validation inside the real images.
 # * **Fig 2.8** (one image, the detections of the settings) and **Fig 1.2 left** (multigrasp on a
@@ -45,13 +47,14 @@ claim_folds: int = 3  # object-wise folds run for the five rows the claims rest 
 other_folds: int = 1  # object-wise folds run for the other three rows [>= 0]
 image_folds: int = 1  # image-wise folds run for every row [>= 0]
 val_fraction: float = 0.15  # share of the training folds (whole objects object-wise) kept for model selection [> 0, < 1]
+min_val_images: int = 80  # at least this many validation images (more whole training objects) [>= 0]
 epochs: int = 4  # training epochs per fold [>= 1]
 batch_size: int = 8  # images per step [>= 1]
 learning_rate: float = 0.002  # Adam learning rate (cosine decay) [> 0]
 width_darknet19: float = 0.25  # channel multiplier of Darknet-19 (1.0: the full network of the thesis) [> 0]
 width_resnet50: float = 0.125  # channel multiplier of ResNet-50 [> 0]
 width_alexnet: float = 0.25  # channel multiplier of AlexNet [> 0]
-bf16: bool = True  # bf16 autocast for training and evaluation (fast on CPUs with AMX)
+bf16: str = "auto"  # bf16 autocast; auto: only with native bf16 (CPU avx512_bf16/AMX, or GPU) [one of: auto, true, false]
 pretrained_dir: str = ""  # folder with local ImageNet weights (torchvision .pth, darknet19.weights); empty: none
 transfer_epochs: int = 5  # epochs of the transfer models trained on the whole rendered dataset [>= 1]
 real_cv_folds: int = 3  # object-wise folds of the cross-validation inside the real images (0: skip) [>= 0]
@@ -68,18 +71,18 @@ import pandas as pd
 import torch
 
 from graspsr_lib import paths
+from graspsr_lib.grasp import claims as cl
+from graspsr_lib.grasp import convergence as cv
 from graspsr_lib.grasp import experiments as ex
-from graspsr_lib.grasp.augment import AugmentConfig
-from graspsr_lib.grasp.backbones import BACKBONES
 from graspsr_lib.grasp.cornell import find_cornell_root, load_cornell
 from graspsr_lib.grasp.detect import CACHE_KEY_ENTRY
 from graspsr_lib.grasp.detector import build_detector, save_checkpoint, weight_size_mb
-from graspsr_lib.grasp.figures import detections_figure, multigrasp_figure
+from graspsr_lib.grasp.detector_setup import SETUP_PARAMETERS, DetectorSetup
+from graspsr_lib.grasp.figures import detections_figure, learning_curves_figure, multigrasp_figure
 from graspsr_lib.grasp.inference import latency_ms, multigrasp
-from graspsr_lib.grasp.loss import LossConfig
 from graspsr_lib.grasp.rectangles import grasp_to_corners
 from graspsr_lib.grasp.sources import cornell_source, dataset_files
-from graspsr_lib.grasp.training import TrainConfig, evaluation_samples, load_images, network_input, predict_top1
+from graspsr_lib.grasp.training import evaluation_samples, load_images, network_input, predict_top1
 from graspsr_lib.report.thesis_numbers import thesis_table
 from graspsr_lib.report.run import open_run
 from graspsr_lib.robot.rendered_dataset import RenderedDatasetParams, build_rendered_dataset, clutter_root
@@ -87,33 +90,24 @@ from graspsr_lib.robot.rendered_dataset import RenderedDatasetParams, build_rend
 run = open_run("03_cornell_grasp_detection", output_dir, profile)
 run.set_seed(seed)
 torch.set_num_threads(threads)
-if device not in ("auto", "cpu", "cuda"):
-    raise ValueError(f"device = {device!r}: expected 'auto', 'cpu' or 'cuda'")
-device = ("cuda" if torch.cuda.is_available() else "cpu") if device == "auto" else device
 if dry_run:
-    rendered_dataset, k_folds, claim_folds, other_folds, image_folds = "smoke", 3, 1, 1, 1
-    epochs, transfer_epochs, real_cv_folds, latency_repeats = 1, 1, 2, 1
-    width_darknet19 = width_resnet50 = width_alexnet = 0.125
-widths = {"darknet19": width_darknet19, "resnet50": width_resnet50, "alexnet": width_alexnet}
-pretrained = {}
-if pretrained_dir:
-    for backbone in BACKBONES:
-        found = sorted(Path(pretrained_dir).glob(f"{backbone}*"))
-        if found:
-            pretrained[backbone] = str(found[0])
-config = TrainConfig(epochs=epochs, batch_size=batch_size, learning_rate=learning_rate, seed=seed,
-                     augment=AugmentConfig(), loss=LossConfig(), bf16=bf16, channels_last=True)
-transfer_config = TrainConfig(epochs=transfer_epochs, batch_size=batch_size, learning_rate=learning_rate, seed=seed,
-                              augment=AugmentConfig(), loss=LossConfig(), bf16=bf16, channels_last=True)
+    k_folds, claim_folds, other_folds, image_folds, real_cv_folds, latency_repeats = 3, 1, 1, 1, 2, 1
+# The training setup (configs, widths, validation part, device, precision) from the parameters; 06 builds the
+# same from this notebook's parameters in its profile to find the transfer detectors by their cache key.
+setup = DetectorSetup.from_parameters({name: globals()[name] for name in SETUP_PARAMETERS}, dry_run=dry_run)
+rendered_dataset, device, widths, pretrained = setup.rendered_dataset, setup.device, setup.widths, setup.pretrained
+config, transfer_config, use_bf16 = setup.config, setup.transfer_config, setup.precision["bf16"]
 cache_root = paths.cache_dir()  # the model cache: detectors in detector/<key>/, keyed by config, data and code
 rendered_params = RenderedDatasetParams.named(rendered_dataset)
 protocol = {
     "metric": "rectangle metric: Jaccard > threshold and angle difference < 30 deg, top-1 grasp per image",
     "test_crop": "label-free 360x360 window centred on the image (224: that crop resized, area interpolation)",
     "splits": f"{k_folds}-fold image-wise and object-wise cross-validation, seed {seed}; validation = "
-              f"{val_fraction:.0%} of the training folds (whole objects object-wise) for model selection",
+              f"{val_fraction:.0%} of the training folds, at least {setup.min_val_images} images (whole objects "
+              "object-wise, from the training folds only) for model selection",
     "selection": "epoch of best validation accuracy at Jaccard 25%",
-    "training": config.as_dict(), "widths": widths,
+    "convergence": cv.RULE,
+    "training": config.as_dict(), "widths": widths, "precision": setup.precision,
     "pretrained": pretrained or "none: random initialisation (no ImageNet weights available)",
     "grid": "stride 32: 12x12 at 360, 7x7 at 224; 7 thesis anchors with the offset, one predictor without",
     "angle": "18 classes k*pi/18, nearest modulo pi (0 and pi one class)",
@@ -161,8 +155,8 @@ for row in ex.THESIS_ROWS:
     plan_folds[(row.label(), "object")] = claim_folds if row.label() in claim_labels else other_folds
     plan_folds[(row.label(), "image")] = image_folds
 plan = ex.Plan(folds=plan_folds, width_mult=widths, config=config, k=k_folds, val_fraction=val_fraction,
-               seed=seed, pretrained=pretrained or None)
-per_fold, models = ex.cross_validate(cornell, images, plan, cache_root, device=device)
+               seed=seed, pretrained=pretrained or None, min_val_images=setup.min_val_images)
+per_fold, models, outcomes = ex.cross_validate(cornell, images, plan, cache_root, device=device)
 summary = ex.summarise(per_fold)
 per_fold
 
@@ -170,7 +164,7 @@ per_fold
 def _latency_and_size(row: ex.RowSpec) -> dict:
     trained = next(m for (label, split, fold), m in models.items() if label == row.label())
     timing = latency_ms(trained.model, (row.input_size, row.input_size), repeats=latency_repeats, warmup=2,
-                        channels_last=True, bf16=bf16)
+                        channels_last=True, bf16=use_bf16)
     full = build_detector(row.backbone, input_size=row.input_size, offset=row.offset, channels=row.channels)
     return {"ms_per_image": timing["median_ms"], "timed_on": device, "mb_trained_fp32": weight_size_mb(trained.model),
             "mb_full_width_fp32": weight_size_mb(full)}
@@ -184,6 +178,7 @@ for row in ex.THESIS_ROWS:
     for split in ex.SPLITS:
         found = summary[(summary["row"] == row.label()) & (summary["split"] == split)]
         entry[f"{split}_folds"] = int(found["folds"].iloc[0]) if len(found) else 0
+        entry[f"{split}_converged"] = bool(found["converged"].iloc[0]) if len(found) else None
         for column in ex.THRESHOLD_COLUMNS.values():
             entry[f"{split}_{column}"] = float(found[f"{column}_mean"].iloc[0]) if len(found) else math.nan
             entry[f"{split}_{column}_sd"] = float(found[f"{column}_std"].iloc[0]) if len(found) else math.nan
@@ -195,8 +190,9 @@ value_columns = [f"{s}_{c}" for s in ex.SPLITS for c in ex.THRESHOLD_COLUMNS.val
 table_21 = ex.table_2_1(ours_21, thesis_21, keys=keys, value_columns=value_columns)
 run.write_table(table_21, "table_2_1", caption=(
     "Table 2.1: Cornell-format cross-validation, top-1 rectangle-metric accuracy (%), mean over the folds run "
-    "(_sd: standard deviation over folds, NaN with one fold), beside the thesis's five-fold means; ms per "
-    "image (warm, batch 1, this CPU, trained width) and fp32 weight MB (trained width and full width)"),
+    "(_sd: standard deviation over folds, NaN with one fold), beside the thesis's five-fold means; _converged: "
+    "every fold's training converged by the stated rule (False: a row that cannot test a claim at this budget); "
+    "ms per image (warm, batch 1, this CPU, trained width) and fp32 weight MB (trained width and full width)"),
     thesis_ref="Table 2.1", protocol={**protocol, "data": source.description})
 table_21
 
@@ -206,22 +202,46 @@ run.write_table(literature, "table_2_1_literature", caption=(
     "Table 2.1, literature rows as reported by the thesis (not rerun here; Lenz and MultiGrasp are "
     "reimplemented in 06_robot_trials)"), thesis_ref="Table 2.1")
 run.write_table(per_fold, "table_2_1_folds", caption="Table 2.1 per fold: accuracy (%) of every row and the "
-                "trivial baseline on each test fold run", thesis_ref="Table 2.1", protocol=protocol)
+                "trivial baseline on each test fold run, with each training's convergence and its reason",
+                thesis_ref="Table 2.1", protocol=protocol)
+run.write_table(outcomes, "table_2_1_outcomes", caption="Table 2.1 per test image: scorable, and whether the top-1 "
+                "grasp of each row is correct at each Jaccard threshold (the paired outcomes the claims are judged on)",
+                thesis_ref="Table 2.1", protocol=protocol)
 literature
+
+# %% [markdown]
+# ## Learning curves
+#
+# Validation accuracy (Jaccard 25%) against epoch for every row and fold; the rule that calls a training
+# converged is in the protocol.
+
+# %%
+curves = cv.learning_curves({key: trained.history for key, trained in models.items()})
+run.write_table(curves, "learning_curves", caption="Per-epoch history of every Table 2.1 training: training loss, "
+                "validation accuracy (%) at the four thresholds, learning rate", thesis_ref="Table 2.1", protocol=protocol)
+if (curves["split"] == "object").any():
+    fig_curves = learning_curves_figure(curves, split="object")
+    run.write_figure(fig_curves, "fig_learning_curves", caption=(
+        "Validation accuracy (Jaccard 25%) against epoch, object-wise: one line per row (mean over its folds), the "
+        "folds thin"), thesis_ref="Table 2.1", protocol=protocol, sources=["cornell"])
+else:
+    run.record_not_run("fig_learning_curves", kind="figure", caption="Learning curves, object-wise",
+                       reason="no object-wise fold was run (claim_folds = other_folds = 0)")
 
 # %% [markdown]
 # ## The thesis's claims
 #
-# Each claim is judged on the object-wise folds both rows ran, at Jaccard 25%: the mean of the per-fold
-# differences against their standard deviation (supported: positive and larger than the spread;
-# contradicted: negative and larger; otherwise not resolved).
+# Each claim is judged at Jaccard 25% on the per-image outcomes of the object-wise test images both rows were
+# scored on, pooled over their shared folds: McNemar's test on the images where only one of the two is
+# correct, the effect in points beside the verdict. A claim resting on a row that did not converge is "not
+# testable at this budget", never "contradicted".
 
 # %%
-claims = ex.judge_claims(per_fold, split="object", threshold=0.25)
+claims = cl.judge_claims(outcomes, per_fold, split="object", threshold=0.25)
 run.write_table(claims, "claims_table_2_1", caption=(
-    "The thesis's Table 2.1 claims judged on paired object-wise folds at Jaccard 25%"), thesis_ref="Section 2.4.1",
-    protocol={**protocol, "rule": "supported if mean paired difference > 0 and > its SD over folds; contradicted "
-              "if < 0 and |mean| > SD; else not resolved (also with < 2 shared folds)"},
+    "The thesis's Table 2.1 claims judged on paired per-image outcomes (object-wise, Jaccard 25%): effect in points, "
+    "discordant images, McNemar's p, convergence of both rows"), thesis_ref="Section 2.4.1",
+    protocol={**protocol, "rule": cl.RULE},
     verdicts={c: v for c, v in claims.groupby("claim")["claim_verdict"].first().items()})
 claims
 
@@ -251,15 +271,13 @@ baseline_check
 # baseline fitted on them). The trivial baseline's rendered score must lie within 10 points of its real one.
 
 # %%
-transfer = {row.label(): ex.transfer_detector(row, rendered, rendered_images, transfer_config, widths["darknet19"],
-                                              cache_root, val_fraction=val_fraction, seed=seed,
-                                              pretrained=pretrained.get("darknet19"), device=device)
+transfer = {row.label(): setup.transfer_detector(row, rendered, rendered_images, cache_root)
             for row in (ex.OURS_360, ex.OURS_224)}
 transfer_rows = []
 if real is not None:
     real_images = list(load_images(real, depth=False))
     for row in (ex.OURS_360, ex.OURS_224):
-        scores, unscorable = ex.transfer_scores(transfer[row.label()], row, real_images, bf16=bf16,
+        scores, unscorable = ex.transfer_scores(transfer[row.label()], row, real_images, bf16=use_bf16,
                                                 channels_last=True)
         transfer_rows.append({"model": f"{row.label()} trained on rendered", "tested_on": "real, all images",
                               "n_images": len(real_images), "unscorable": unscorable,
@@ -272,7 +290,7 @@ if real is not None:
         real_plan = ex.Plan(folds={(ex.OURS_360.label(), "object"): real_cv_folds}, width_mult=widths,
                             config=config, k=real_cv_folds, val_fraction=val_fraction, seed=seed,
                             pretrained=pretrained or None)
-        real_folds, _ = ex.cross_validate(real, dict(enumerate(real_images)), real_plan, cache_root, device=device)
+        real_folds = ex.cross_validate(real, dict(enumerate(real_images)), real_plan, cache_root, device=device).per_fold
         for label, group in real_folds.groupby("row", sort=False):
             transfer_rows.append({"model": f"{label}, object-wise CV inside the real images", "tested_on":
                                   f"real, {len(group)} folds", "n_images": int(group["n_test"].sum()),
@@ -309,7 +327,8 @@ difficulty
 # blue plates) over the ground-truth positives (green).
 
 # %%
-fold0 = ex.fold_splits(cornell, "object", k=k_folds, seed=seed, val_fraction=val_fraction)[0]
+fold0 = ex.fold_splits(cornell, "object", k=k_folds, seed=seed, val_fraction=val_fraction,
+                       min_val_images=setup.min_val_images)[0]
 shown = images[int(fold0.test[0])]
 panels, crop_rgb, crop_pos = [], None, None
 for row in ex.THESIS_ROWS:
@@ -317,7 +336,7 @@ for row in ex.THESIS_ROWS:
     if trained is None:
         continue
     sample = evaluation_samples([shown], row.input_size)[0]
-    grasp = predict_top1(trained.model, [sample], row.channels, bf16=bf16)
+    grasp = predict_top1(trained.model, [sample], row.channels, bf16=use_bf16)
     corners = sample.window.to_image(grasp_to_corners(grasp))
     panels.append((row.label(), evaluation_samples([shown], 360)[0].window.to_crop(corners)))
 display = evaluation_samples([shown], 360)[0]

@@ -36,17 +36,11 @@ output_dir: str = ""  # staging folder of this run (set by the runner; empty for
 data_dir: str = ""  # folder of real datasets (set by the runner; empty for data/)
 reference_dir: str = ""  # folder of real reference subsets (set by the runner; empty when absent)
 dry_run: bool = False  # one repetition, one object, the smoke dataset (set by the runner)
-seed: int = 0  # seed of the detectors' training (as in 03) and of the trials [>= 0]
+seed: int = 0  # seed of the trials and of the Lenz and MultiGrasp training [>= 0]
 repetitions: int = 5  # trials per object and method (the thesis: 5) [>= 1]
 hold_s: float = 3.0  # the object must stay lifted this long, seconds [> 0]
 calibration_placements: int = 50  # automatic placements of the calibration (as in 02) [>= 1]
-rendered_dataset: str = "default"  # rendered dataset the detectors are trained on (as in 03) [one of: smoke, default, paper]
-transfer_epochs: int = 5  # epochs of Ours(224) and Ours(360) (must match 03 to reuse its models) [>= 1]
-batch_size: int = 8  # as in 03 [>= 1]
-learning_rate: float = 0.002  # as in 03 [> 0]
-width_darknet19: float = 0.25  # as in 03 [> 0]
-bf16: bool = True  # as in 03
-val_fraction: float = 0.15  # as in 03 [> 0, < 1]
+require_03_models: bool = False  # fail naming the cache key when 03's detectors are absent (else train what 03 would)
 lenz_epochs: int = 8  # epochs of the Lenz classifier [>= 1]
 multigrasp_epochs: int = 6  # epochs of MultiGrasp [>= 1]
 multigrasp_width: float = 0.25  # channel multiplier of the MultiGrasp network [> 0]
@@ -63,30 +57,33 @@ import torch
 
 from graspsr_lib import paths
 from graspsr_lib.grasp import experiments as ex
-from graspsr_lib.grasp.augment import AugmentConfig
 from graspsr_lib.grasp.baseline_training import evaluate_on_cornell
 from graspsr_lib.grasp.cornell import load_cornell
+from graspsr_lib.grasp.detector_setup import TRAINING_NOTEBOOK, DetectorSetup, cached_transfer_detector
 from graspsr_lib.grasp.inference import CropDetector
 from graspsr_lib.grasp.lenz import LenzConfig, cached_lenz
-from graspsr_lib.grasp.loss import LossConfig
 from graspsr_lib.grasp.multigrasp import MultiGraspConfig, cached_multigrasp
 from graspsr_lib.grasp.sources import dataset_files
-from graspsr_lib.grasp.training import TrainConfig, load_images
+from graspsr_lib.grasp.training import load_images
 from graspsr_lib.report.run import open_run
 from graspsr_lib.report.thesis_numbers import thesis_table
 from graspsr_lib.robot import trials as tr
 from graspsr_lib.robot.clutter_trials import clutter_summary, run_clutter_trial
 from graspsr_lib.robot.rendered_dataset import RenderedDatasetParams, build_rendered_dataset
 from graspsr_lib.robot.trial_figures import fig_2_9, trial_strip
+from graspsr_lib.runner.profiles import notebook_parameters
 
 run = open_run("06_robot_trials", output_dir, profile)
 run.set_seed(seed)
 torch.set_num_threads(threads)
 objects = list(tr.NOVEL_OBJECT_ORDER)
 if dry_run:
-    rendered_dataset, transfer_epochs, repetitions, calibration_placements = "smoke", 1, 1, 12
+    repetitions, calibration_placements = 1, 12
     lenz_epochs, multigrasp_epochs, clutter_heaps, objects = 1, 1, 1, ["candy"]
-    width_darknet19 = 0.125
+# Ours(224) and Ours(360) are 03's transfer detectors: their setup (data, training, precision, device) comes
+# from 03's parameters in this profile, and they are looked up in the model cache by the key 03 gives them.
+setup = DetectorSetup.from_parameters(notebook_parameters(TRAINING_NOTEBOOK, profile), dry_run=dry_run)
+rendered_dataset = setup.rendered_dataset
 config = tr.TrialConfig(repetitions=repetitions, hold_s=hold_s, seed=seed, calibration_placements=calibration_placements)
 cache_root = paths.cache_dir()
 protocol = {"trial": config.as_dict(), "objects": objects,
@@ -106,13 +103,14 @@ run.record_source("rendered", role="source", kind="embedded", root=rendered_root
 run.record_source("robot_simulation", role="source", kind="embedded", root=None,
                   note="PyBullet workspace: 4-axis arm, D435-like camera, the six novel objects")
 images = dict(enumerate(load_images(rendered, depth=True)))
-transfer_config = TrainConfig(epochs=transfer_epochs, batch_size=batch_size, learning_rate=learning_rate, seed=seed,
-                              augment=AugmentConfig(), loss=LossConfig(), bf16=bf16, channels_last=True)
-ours = {row: ex.transfer_detector(row, rendered, images, transfer_config, width_darknet19,
-                                  cache_root, val_fraction=val_fraction, seed=seed)
+ours = {row: cached_transfer_detector(setup, row, rendered, images, cache_root, profile=profile,
+                                      train_if_absent=not require_03_models)
         for row in (ex.OURS_224, ex.OURS_360)}
+for trained in ours.values():
+    trained.model.cpu()  # the trials run on the CPU, wherever 03 trained
 print({row.label(): t.record["from_cache"] for row, t in ours.items()}, "(True: reused from 03's cache)")
 protocol["detector_cache_keys"] = {row.label(): t.record["key"] for row, t in ours.items()}
+protocol["detectors"] = {"from": f"{TRAINING_NOTEBOOK}, profile {profile!r}", **setup.as_dict()}
 lenz_config = LenzConfig(seed=seed, epochs=lenz_epochs)
 multigrasp_config = MultiGraspConfig(seed=seed, epochs=multigrasp_epochs, width_mult=multigrasp_width)
 

@@ -13,7 +13,6 @@ import pytest
 
 from graspsr_lib import paths
 from graspsr_lib.runner import notebooks as nbs
-from graspsr_lib.runner.profiles import available_profiles, load_profile, resolve_parameters
 from tests.conftest import REAL_DATA_CHECK
 
 NOTEBOOKS = nbs.discover()
@@ -94,19 +93,5 @@ def test_datasets_notebook_without_reference_subsets(tmp_path: Path) -> None:
     assert set(reference["kind"]) == {"absent"} and reference["note"].str.startswith("not run").all()
 
 
-SHARED_PARAMETERS = {
-    ("03_cornell_grasp_detection", "06_robot_trials"): (
-        "seed", "rendered_dataset", "transfer_epochs", "batch_size", "learning_rate", "width_darknet19", "bf16",
-        "val_fraction"),
-}
-"""Parameters that must agree between notebooks: 06 reuses 03's trained detectors from the model cache."""
-
-
-@pytest.mark.parametrize("profile_name", available_profiles())
-def test_shared_parameters_agree_between_notebooks(profile_name: str) -> None:
-    profile = load_profile(profile_name)
-    for (first, second), names in SHARED_PARAMETERS.items():
-        a = resolve_parameters(nbs.find(first), profile, {})
-        b = resolve_parameters(nbs.find(second), profile, {})
-        for name in names:
-            assert a[name] == b[name], f"profile {profile_name}: {name} is {a[name]!r} in {first}, {b[name]!r} in {second}"
+# 06 no longer copies 03's training parameters: it builds 03's detector setup from 03's parameters in the
+# profile (graspsr_lib.grasp.detector_setup), checked in tests/grasp/test_detector_setup.py.

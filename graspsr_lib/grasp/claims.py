@@ -13,8 +13,9 @@ Verdict of a pair (:func:`pair_verdict`): **not testable at this budget** when e
 fold it is judged on (:mod:`graspsr_lib.grasp.convergence`): a row that has not learned says nothing about
 the claim, so it can never contradict it; otherwise **holds** when the effect has the claimed sign (positive)
 and ``p <`` :data:`ALPHA`, **contradicted** when it is negative and ``p < ALPHA``, **not resolved**
-otherwise (also with no paired images). A claim holds when all its pairs hold; it is not testable when
-any pair is not testable, else contradicted when any pair is contradicted, else not resolved.
+otherwise (also with no paired images: ``test`` "no paired images", convergence not stated). A claim
+holds when all its pairs hold; it is not testable when any pair is not testable, else contradicted when
+any pair is contradicted, else not resolved.
 """
 from __future__ import annotations
 
@@ -144,15 +145,17 @@ def judge_claims(outcomes: pd.DataFrame, per_fold: pd.DataFrame, *, split: str =
         for better, worse in claim.pairs:
             paired = paired_outcomes(outcomes, better.label(), worse.label(), split=split, column=column)
             effect = 100.0 * (paired.b - paired.c) / paired.n if paired.n else math.nan
-            test = mcnemar(paired.b, paired.c)
+            test = mcnemar(paired.b, paired.c) if paired.n else McNemar(math.nan, "no paired images")
             ok_better, why_better = _converged_on(per_fold, better.label(), split, paired.folds)
             ok_worse, why_worse = _converged_on(per_fold, worse.label(), split, paired.folds)
             verdict = pair_verdict(effect, test.p, testable=ok_better and ok_worse)
+            if not paired.n:  # neither row judged on shared images: nothing to say about convergence either
+                ok_better = ok_worse = None
             lines.append({"claim": claim.name, "better": better.label(), "worse": worse.label(), "split": split,
                           "threshold": column, "shared_folds": len(paired.folds), "paired_images": paired.n,
                           "better_accuracy": paired.better_accuracy, "worse_accuracy": paired.worse_accuracy,
                           "effect_points": effect, "only_better_correct": paired.b, "only_worse_correct": paired.c,
-                          "p_value": test.p if paired.n else math.nan, "test": test.method,
+                          "p_value": test.p, "test": test.method,
                           "better_converged": ok_better, "worse_converged": ok_worse,
                           "not_converged": "; ".join(r for r in (why_better, why_worse) if r),
                           "pair_verdict": verdict})

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from graspsr_lib.grasp.cornell import CornellSample
 from graspsr_lib.grasp.draw import draw_grasps
@@ -99,6 +100,7 @@ def learning_curves_figure(curves: pd.DataFrame, *, split: str = "object", colum
         ax.plot(mean.index, mean.to_numpy(), color=colour, linewidth=1.6,
                 label=f"{label} ({group['fold'].nunique()} fold{'s' if group['fold'].nunique() > 1 else ''})")
     ax.set_xlabel("epoch")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel(f"validation accuracy (%), Jaccard {column.removeprefix('val_')}%")
     ax.set_ylim(0, 100)
     ax.grid(alpha=0.3)

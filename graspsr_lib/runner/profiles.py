@@ -23,7 +23,7 @@ from typing import Any
 import yaml
 
 from graspsr_lib import paths
-from graspsr_lib.runner.notebooks import RUNNER_PARAMETERS, NotebookError, NotebookSpec, check_value
+from graspsr_lib.runner.notebooks import RUNNER_PARAMETERS, NotebookError, NotebookSpec, check_value, find
 
 PROFILE_KEYS = ("description", "notebooks")
 PROFILE_NAME = re.compile(r"^[a-z0-9_-]+$")
@@ -179,3 +179,12 @@ def parse_cli_value(text: str, type_name: str | None) -> Any:
     if isinstance(value, str) and value.strip().lower().lstrip("+-") in ("nan", "inf", "infinity"):
         return float(value)
     return value
+
+
+def notebook_parameters(notebook: str, profile: str, *, notebooks_dir: Path = paths.NOTEBOOKS_DIR,
+                        profiles_dir: Path = paths.PROFILES_DIR) -> dict[str, Any]:
+    """The parameter values ``notebook`` runs with under the profile named ``profile`` (its declared
+    defaults, then the profile's values, validated; no ``-p`` overrides), e.g. for another notebook that
+    must find that notebook's models in the cache. :class:`NotebookError` for an unknown notebook or profile
+    (a ``--profile-file`` profile is not found by its name)."""
+    return resolve_parameters(find(notebook, notebooks_dir), load_profile(profile, profiles_dir), {})

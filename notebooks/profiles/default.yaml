@@ -25,7 +25,7 @@ notebooks:
     width_darknet19: 0.25
     width_resnet50: 0.125
     width_alexnet: 0.25
-    bf16: true
+    bf16: auto
     real_cv_folds: 3
     latency_repeats: 10
   04_div2k_sr:
@@ -33,12 +33,6 @@ notebooks:
   05_ntire2018_tracks:
     threads: 1
   06_robot_trials:
-    rendered_dataset: default
-    transfer_epochs: 5
-    batch_size: 8
-    learning_rate: 0.002
-    width_darknet19: 0.25
-    bf16: true
     repetitions: 5
     calibration_placements: 50
     lenz_epochs: 8

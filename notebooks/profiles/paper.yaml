@@ -67,12 +67,6 @@ notebooks:
     fine_tune_lr: 0.00001
     edsr_budget: chain
   06_robot_trials:
-    rendered_dataset: paper
-    transfer_epochs: 500
-    batch_size: 16
-    learning_rate: 0.001
-    width_darknet19: 1.0
-    bf16: false
     repetitions: 20
     calibration_placements: 100
     lenz_epochs: 100

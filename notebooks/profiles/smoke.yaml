@@ -26,6 +26,7 @@ notebooks:
     width_alexnet: 0.125
     real_cv_folds: 2
     latency_repeats: 2
+    min_val_images: 0
   04_div2k_sr:
     n_train_images: 3
     n_eval_images: 2
@@ -57,10 +58,6 @@ notebooks:
     fine_tune_iterations: 5
     threads: 1
   06_robot_trials:
-    rendered_dataset: smoke
-    transfer_epochs: 1
-    batch_size: 4
-    width_darknet19: 0.125
     repetitions: 1
     calibration_placements: 12
     lenz_epochs: 1

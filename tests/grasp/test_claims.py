@@ -155,6 +155,7 @@ def test_unscorable_images_and_missing_rows_are_not_paired() -> None:
     nothing = cl.judge_claims(outcomes, per_fold, claims=[ex.CLAIMS[1]]).iloc[0]  # no Ours(224) outcomes at all
     assert nothing["paired_images"] == 0 and math.isnan(nothing["effect_points"])
     assert nothing["pair_verdict"] == "not resolved" and math.isnan(nothing["p_value"])
+    assert nothing["test"] == "no paired images" and nothing["better_converged"] is None
 
 
 def test_image_outcomes_match_the_accuracy() -> None:

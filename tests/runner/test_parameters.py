@@ -157,3 +157,33 @@ def test_repository_profiles_satisfy_the_declarations(name: str) -> None:
     profile = load_profile(name)
     for source in SOURCES:
         resolve_parameters(_source_spec(source), profile, {})
+
+
+def test_a_tri_state_bf16_parameter_takes_yaml_bools_as_words(tmp_path: Path) -> None:
+    from tests.runner.toys import write_notebook
+
+    write_notebook(tmp_path / "01_tri.ipynb", 'bf16: str = "auto"  # precision [one of: auto, true, false]\n'
+                   'mode: str = "fast"  # how [one of: fast, slow]\n', "pass\n")
+    [spec] = nbs.discover(tmp_path)
+    for given, expected in ((True, "true"), (False, "false"), ("auto", "auto"),
+                            (parse_cli_value("true", "str"), "true")):
+        assert resolve_parameters(spec, Profile("p", "", {"01_tri": {"bf16": given}}), {})["bf16"] == expected
+    with pytest.raises(nbs.NotebookError, match=r"parameter 'bf16' = 'yes': expected one of \['auto', 'true', 'false'\]"):
+        resolve_parameters(spec, Profile("p", ""), {"bf16": "yes"})
+    # a choice parameter without the words true/false still refuses a bool
+    with pytest.raises(nbs.NotebookError, match=r"parameter 'mode' expects str, got True"):
+        resolve_parameters(spec, Profile("p", ""), {"mode": True})
+
+
+@pytest.mark.parametrize("name", ["smoke", "default", "paper"])
+def test_repository_profiles_leave_the_grasp_precision_to_the_cpu_or_fix_it(name: str) -> None:
+    from graspsr_lib.grasp.detector_setup import SETUP_PARAMETERS
+
+    specs = {p.stem: _source_spec(p) for p in SOURCES}
+    detection = specs["03_cornell_grasp_detection"]
+    assert detection.parameters["bf16"].constraint.choices == ("auto", "true", "false")
+    assert resolve_parameters(detection, load_profile(name), {})["bf16"] in ("auto", "true", "false")
+    assert set(SETUP_PARAMETERS) <= set(detection.user_parameters)
+    # 06 takes 03's detectors by cache key: it declares no copy of 03's training parameters
+    copies = set(SETUP_PARAMETERS) & set(specs["06_robot_trials"].user_parameters) - {"seed"}
+    assert not copies, f"06_robot_trials declares copies of 03's training parameters: {sorted(copies)}"
