@@ -1,6 +1,6 @@
-"""The batched ``encode_targets`` gives exactly the targets of the former per-ground-truth loop on random batches
-(collisions, ties, off-grid ground truths, empty images, corners or grasps, both assignments, with and
-without the offset)."""
+"""The batched ``encode_targets`` gives exactly the targets (and so the losses) of the former per-ground-truth loop
+on random batches (collisions, ties, off-grid ground truths, empty images, corners or grasps, both
+assignments, with and without the offset)."""
 from __future__ import annotations
 
 import numpy as np
@@ -59,3 +59,25 @@ def test_batched_encoding_of_an_empty_batch_and_of_images_without_grasps() -> No
         slow = encode_targets_loop(batch, (7, 7), 32, offset=True, anchors=THESIS_ANCHORS)
         _assert_same(fast, slow)
         assert not fast.mask.any() and fast.mask.shape == (len(batch), 7, 7, 7)
+
+
+def test_batched_encoding_gives_the_losses_of_the_former_code() -> None:
+    from graspsr_lib.grasp.loss import LossConfig, grasp_loss
+
+    rng = np.random.default_rng(5)
+    torch.manual_seed(5)
+    ignored = 0
+    for offset, assignment in ((True, "best_anchor"), (True, "cell"), (False, "best_anchor")):
+        config = LossConfig(assignment=assignment)
+        anchors = THESIS_ANCHORS if offset else None
+        a = 7 if offset else 1
+        batch = _random_batch(rng, 6, 360)
+        raw = torch.randn(6, a, 5 + 18, 12, 12)
+        fast = grasp_loss(raw, encode_targets(batch, (12, 12), 32, offset=offset, anchors=anchors,
+                                              assignment=assignment), config)
+        slow = grasp_loss(raw, encode_targets_loop(batch, (12, 12), 32, offset=offset, anchors=anchors,
+                                                   assignment=assignment), config)
+        assert torch.equal(fast.total, slow.total)
+        assert fast._replace(total=None) == slow._replace(total=None)
+        ignored += slow.n_ignored
+    assert ignored > 0, "the batches must exercise the ignore rule inside the loss"
