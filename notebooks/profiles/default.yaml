@@ -25,18 +25,12 @@ notebooks:
     width_darknet19: 0.25
     width_resnet50: 0.125
     width_alexnet: 0.25
-    bf16: true
+    bf16: auto
     real_cv_folds: 3
     latency_repeats: 10
   04_div2k_sr: {}  # the notebook's defaults: 3000 iterations per module, all cores, precision by the CPU
   05_ntire2018_tracks: {}
   06_robot_trials:
-    rendered_dataset: default
-    transfer_epochs: 5
-    batch_size: 8
-    learning_rate: 0.002
-    width_darknet19: 0.25
-    bf16: true
     repetitions: 5
     calibration_placements: 50
     lenz_epochs: 8
