@@ -9,12 +9,18 @@ from typing import Any
 from graspsr_lib.common.atomic import atomic_write_text, recover_folder
 from graspsr_lib.common.locks import LockHeld, file_lock
 from graspsr_lib.report.layout import FAILED_FOLDER, notebook_lock_path
+from graspsr_lib.report.first_page import first_page
+from graspsr_lib.report.html import write_html
+from graspsr_lib.report.figure_list import figures_section
+from graspsr_lib.report.results import NotebookResults, load_profile
 from graspsr_lib.report.run import MANIFEST_FILE
+from graspsr_lib.report.sections import PROTOCOLS_NOTE, output_sections, protocol_section
 
 
 #: Tables and figures in the order the thesis presents them.
 THESIS_ORDER: tuple[str, ...] = (
-    "Fig 1.2", "Fig 1.3", "Fig 2.5", "Fig 2.6", "Table 2.1", "Fig 2.8", "Table 2.2", "Fig 2.9",
+    "Fig 1.2", "Fig 1.3", "Fig 2.5", "Section 2.2.5", "Fig 2.6", "Table 2.1", "Section 2.4.1", "Fig 2.8",
+    "Table 2.2", "Section 2.4.2", "Fig 2.9",
     "Table 3.1", "Table 3.2", "Table 3.3", "Fig 3.5", "Table 3.4", "Fig 3.6", "Fig 3.7", "Table 3.5",
 )
 
@@ -81,18 +87,22 @@ def latest_failures(profile_dir: Path, notebook_order: list[str]) -> dict[str, s
     return notes
 
 
-def _sources_line(entry: dict[str, Any]) -> str:
-    parts = [f"{s['name']} ({s['role']}, {s['kind']}, {s['n_files']} files)" for s in entry["data_sources"]]
-    return "Data: " + ("; ".join(parts) if parts else "none recorded")
+def _notebook_of(results: dict[str, NotebookResults], entry: dict[str, Any]) -> NotebookResults:
+    return results[entry["notebook"]]
 
 
 def report_markdown(profile: str, profile_dir: Path, notebook_order: list[str]) -> str:
-    """Text of REPORT.md for ``profile``: thesis-ordered outputs, verdicts, protocols and data sources."""
+    """Text of REPORT.md for ``profile``: the first page (claims, budgets), the figures of the thesis,
+    each notebook's protocol once, then every output in thesis order with its verdicts and files."""
+    results = load_profile(profile_dir, notebook_order)
     lines = [f"# graspsr results: profile `{profile}`", "",
-             "Every table and figure the notebooks of this profile wrote, in thesis order. The thesis's "
-             "numbers sit beside ours in each table; each entry names its data sources and protocol, and "
-             "each output has a `.provenance.json` beside it.", ""]
-    missing = [nb for nb in notebook_order if not (profile_dir / nb / MANIFEST_FILE).is_file()]
+             "The first page says which claims of the thesis our results bear out, and what we ran against "
+             "what the thesis ran. Then the thesis's figures (which are drawn, and why the others are not), "
+             "each notebook's protocol once, and every table and figure the notebooks wrote, in thesis "
+             "order, each with its files and `.provenance.json`.", "",
+             "Contents: [claims](#claims) · [budgets](#budgets) · [figures of the thesis](#figures) · "
+             "[protocols](#protocols) · [outputs](#outputs)", ""]
+    missing = [nb for nb in notebook_order if nb not in results]
     if missing:
         lines += [f"Not run (or failed) for this profile: {', '.join(missing)}.", ""]
     failures = latest_failures(profile_dir, notebook_order)
@@ -100,24 +110,14 @@ def report_markdown(profile: str, profile_dir: Path, notebook_order: list[str]) 
         lines += ["**Latest attempts that failed:**", ""]
         lines += [f"- `{notebook}`: {note}" for notebook, note in failures.items()]
         lines.append("")
-    for entry in collect_outputs(profile_dir, notebook_order):
-        ref = entry.get("thesis_ref") or "Beyond the thesis"
-        lines += [f"## {ref}: {entry['name']}", "", f"*{entry['caption']}*", ""]
-        folder = profile_dir / entry["notebook"]
-        if entry.get("not_run"):
-            lines += [f"**Not run**: {entry['not_run']}", "", f"- Notebook: `{entry['notebook']}`", ""]
-            continue
-        if entry["kind"] == "table":
-            lines += [(folder / f"{entry['name']}.md").read_text().rstrip(), ""]
-        else:
-            lines += [f"![{entry['name']}]({entry['notebook']}/{entry['name']}.png)", ""]
-        for claim, verdict in entry.get("verdicts", {}).items():
-            lines.append(f"- **{claim}**: {verdict}")
-        if entry.get("protocol"):
-            protocol = ", ".join(f"{k} = {v}" for k, v in entry["protocol"].items())
-            lines.append(f"- Protocol: {protocol}")
-        lines += [f"- {_sources_line(entry)}", f"- Notebook: `{entry['notebook']}`; files: "
-                  + ", ".join(f"`{entry['notebook']}/{f}`" for f in entry["files"]), ""]
+    lines += first_page(results)
+    lines += figures_section(profile_dir, results)
+    lines += ['<a id="protocols"></a>', "", "## Protocols, once per notebook", "", PROTOCOLS_NOTE, ""]
+    for notebook in results.values():
+        lines += protocol_section(notebook)
+    ordered = [(_notebook_of(results, e), e) for e in collect_outputs(profile_dir, notebook_order)]
+    lines += ['<a id="outputs"></a>', "", "## Outputs in thesis order", ""]
+    lines += output_sections(ordered)
     return "\n".join(lines).rstrip() + "\n"
 
 
@@ -125,19 +125,12 @@ def write_report(profile: str, profile_dir: Path, notebook_order: list[str]) -> 
     """Write ``REPORT.md`` and ``REPORT.html`` into ``profile_dir``; return the Markdown path.
 
     Interrupted folder swaps are recovered first (:func:`recover_published`), so a complete result
-    left aside by a kill is reported, not listed as "not run".
+    left aside by a kill is reported, not listed as "not run". The HTML page is self-contained
+    (:mod:`graspsr_lib.report.html`), with the executed notebooks rendered beside it.
     """
-    import mistune
-
     recover_published(profile_dir, notebook_order)
     text = report_markdown(profile, profile_dir, notebook_order)
     md_path = profile_dir / "REPORT.md"
     atomic_write_text(md_path, text)
-    render = mistune.create_markdown(plugins=["table"])
-    html = ("<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\">"
-            f"<title>graspsr results: {profile}</title>"
-            "<style>body{font-family:sans-serif;max-width:60em;margin:auto}"
-            "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px}"
-            "img{max-width:100%}</style></head><body>\n" + render(text) + "</body></html>\n")
-    atomic_write_text(profile_dir / "REPORT.html", html)
+    write_html(profile, text, profile_dir)
     return md_path

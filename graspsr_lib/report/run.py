@@ -28,11 +28,14 @@ from graspsr_lib import paths
 from graspsr_lib.paths import display_path
 from graspsr_lib.common import provenance
 from graspsr_lib.common.atomic import atomic_write_bytes, atomic_write_text
+from graspsr_lib.common.fingerprint import code_fingerprint, module_path
 from graspsr_lib.common.figures import FIGURE_FORMATS, render_figure
 from graspsr_lib.common.lifeline import exit_with_parent
 from graspsr_lib.report.tables import to_csv_text, to_latex_text, to_markdown_text
 
 RUN_FILE = "_run.json"
+#: Key of ``manifest.json`` holding the code fingerprint of the run (see :func:`run_code_record`).
+CODE_KEY = "code"
 MANIFEST_FILE = "manifest.json"
 INPUTS_FILE = "inputs.sha256"
 
@@ -175,15 +178,37 @@ class Run:
                              "data_sources": []})
 
     def finish(self) -> None:
-        """Write ``manifest.json`` and ``inputs.sha256`` (the runner publishes the run only after this)."""
+        """Write ``manifest.json`` and ``inputs.sha256`` (the runner publishes the run only after this).
+
+        The manifest records under :data:`CODE_KEY` the code fingerprint of the library modules this
+        run imported (:func:`run_code_record`), so the report can tell results of today's code from
+        results of older code the way ``graspsr cache ls`` tells current entries from stale ones.
+        """
         lines = sorted({f"{h}  {p}" for s in self.sources.values() for p, h in s.files.items()})
         atomic_write_text(self.output_dir / INPUTS_FILE, "".join(line + "\n" for line in lines))
         manifest = {"notebook": self.notebook, "profile": self.profile, "seeds": self.seeds,
                     "outputs": self.outputs,
                     "data_sources": [s.summary() for s in self.sources.values()],
+                    CODE_KEY: run_code_record(),
                     "wall_time_s": round(time.perf_counter() - self.started, 3)}
         atomic_write_text(self.output_dir / MANIFEST_FILE,
                           json.dumps(manifest, indent=2, sort_keys=True, default=str) + "\n")
+
+
+def run_code_record(modules: Iterable[str] | None = None) -> dict[str, Any]:
+    """What code produced a run: ``{"entries": [...], "fingerprint": {module: sha256}, "packages": {...}}``.
+
+    ``entries`` are the ``graspsr_lib`` modules imported in this process (default: those in
+    ``sys.modules``, i.e. what the notebook used); ``fingerprint`` is their import closure hashed as in
+    :func:`graspsr_lib.common.fingerprint.code_fingerprint`, and ``packages`` the versions of the
+    numerics packages, the same inputs the model cache keys hold (``common.cache.staleness`` reads it).
+    """
+    from graspsr_lib.common.cache import NUMERICS_PACKAGES
+
+    names = sorted(m for m in (sys.modules if modules is None else modules)
+                   if (m == "graspsr_lib" or m.startswith("graspsr_lib.")) and module_path(m) is not None)
+    return {"entries": names, "fingerprint": code_fingerprint(names),
+            "packages": provenance.package_versions(NUMERICS_PACKAGES)}
 
 
 def open_run(notebook: str, output_dir: str, profile: str) -> Run:

@@ -42,7 +42,7 @@ def test_report_recovers_an_interrupted_folder_swap(tmp_path: Path, notebooks: P
     os.replace(published, profile_dir / ".01_toy.old")  # a kill between the two renames of replace_folder
     assert _report(tmp_path, notebooks) == 0
     md = (profile_dir / "REPORT.md").read_text()
-    assert "Not run" not in md and "## Table 2.1: toy_table" in md
+    assert "Not run" not in md and "### Table 2.1: [toy_table](01_toy/toy_table.csv)" in md
     assert (published / "manifest.json").is_file() and not (profile_dir / ".01_toy.old").exists()
 
 
@@ -83,7 +83,7 @@ def test_report_says_when_the_latest_attempt_failed(tmp_path: Path, notebooks: P
     md = (profile_dir / "REPORT.md").read_text()
     assert ("- `01_toy`: the latest attempt failed at 2023-11-14 23:13:20 UTC (executed copy "
             "`failed/01_toy.ipynb`); the results shown are older, from the run of 2023-11-14 22:13:20 UTC") in md
-    assert "## Table 2.1: toy_table" in md
+    assert "### Table 2.1: [toy_table](01_toy/toy_table.csv)" in md
 
 
 def test_an_older_failed_copy_is_not_reported(tmp_path: Path) -> None:

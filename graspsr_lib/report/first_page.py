@@ -1,0 +1,105 @@
+"""The first page of the report: the claims table, then the budget table with its warnings.
+
+Markdown text from the published results (:func:`graspsr_lib.report.results.load_profile`); every cell is
+read or derived from the result files (see :mod:`graspsr_lib.report.claims` and
+:mod:`graspsr_lib.report.budget`).
+"""
+from __future__ import annotations
+
+from collections import Counter
+
+import pandas as pd
+
+from graspsr_lib.report.budget import (code_state, compare_budget, data_differences, describe_device,
+                                       format_wall_time, load_budgets)
+from graspsr_lib.report.claims import claims_frame
+from graspsr_lib.report.readable import markdown
+from graspsr_lib.report.results import NotebookResults, dotted
+
+CLAIMS_ANCHOR = "claims"
+BUDGET_ANCHOR = "budgets"
+#: Changed files listed per stale notebook before "and N more".
+MAX_REASONS = 6
+
+
+def claims_section(results: dict[str, NotebookResults]) -> list[str]:
+    """``## Claims of the thesis`` with one row per claim and a count of the verdicts."""
+    frame = claims_frame(results)
+    lines = [f'<a id="{CLAIMS_ANCHOR}"></a>', "", "## Claims of the thesis", ""]
+    if frame.empty:
+        return lines + ["No notebook with a claim of the thesis has published results for this profile.", ""]
+    counts = Counter(frame.verdict)
+    lines += ["One row per claim, computed from the result files when this report was built. *comparable?* "
+              "says whether our number and the thesis's come from the same data, protocol and budget, and "
+              "if not which differ (the budget table below has the details); a verdict says whether our "
+              "own numbers bear the claim out, by the rule beside it, not whether they match the thesis's.",
+              "", "Verdicts: " + ", ".join(f"{word} {n}" for word, n in counts.most_common()) + ".", "",
+              markdown(frame), ""]
+    return lines
+
+
+def budget_frame(results: dict[str, NotebookResults]) -> pd.DataFrame:
+    """Per notebook: ours / thesis budget and protocol items, wall time, device, commit, code state."""
+    budgets = load_budgets()
+    rows = []
+    for notebook in results.values():
+        comparisons = compare_budget(notebook, budgets.get(notebook.notebook, []))
+        items = "; ".join(c.text() + ("" if c.same else " (differs)") for c in comparisons) or \
+            "the thesis states no budget for this experiment"
+        state = code_state(notebook)
+        code = {True: "today's", False: "older (see below)", None: "unknown (see below)"}[state.current]
+        commit = dotted(notebook.run, "git.commit")
+        commit_text = (commit[:7] + (" (dirty)" if dotted(notebook.run, "git.dirty") else "")) if commit else "-"
+        wall = notebook.run.get("wall_time_s", notebook.manifest.get("wall_time_s"))
+        sources = sorted({s for o in notebook.manifest.get("outputs", []) if o.get("thesis_ref")
+                          for s in data_differences(o)})
+        thesis_outputs = [o for o in notebook.manifest.get("outputs", []) if o.get("thesis_ref")]
+        data = ("not the thesis's: " + ", ".join(sources) if sources
+                else "real" if thesis_outputs else "-")
+        rows.append([notebook.notebook, data, items, format_wall_time(wall), describe_device(notebook),
+                     commit_text, f"{code}, by {state.basis}"])
+    return pd.DataFrame(rows, columns=["notebook", "data", "ours / thesis", "wall time", "device", "commit",
+                                       "code"])
+
+
+def code_warnings(results: dict[str, NotebookResults]) -> list[str]:
+    """One warning line per notebook whose results are not from today's code (or cannot be told)."""
+    lines = []
+    for notebook in results.values():
+        state = code_state(notebook)
+        if state.current:
+            continue
+        reasons = [r.removeprefix("graspsr_lib/").removesuffix(" changed") for r in state.reasons[:MAX_REASONS]]
+        if len(state.reasons) > MAX_REASONS:
+            reasons.append(f"{len(state.reasons) - MAX_REASONS} more")
+        if state.basis == "fingerprint":
+            lead = "produced by code other than today's (its recorded code fingerprint differs)"
+        else:
+            commit = str(dotted(notebook.run, "git.commit") or "?")[:7]
+            lead = (f"recorded no code fingerprint (run before they were recorded); by git history since its "
+                    f"commit {commit}, " + (f"{len(state.reasons)} changes in graspsr_lib"
+                                            if state.current is False else "unknown"))
+        lines.append(f"- **Warning**: `{notebook.notebook}` {lead}: {', '.join(reasons)}.")
+    return lines
+
+
+def budget_section(results: dict[str, NotebookResults]) -> list[str]:
+    """``## What we ran`` : the budget table, the total wall time and the code warnings."""
+    lines = [f'<a id="{BUDGET_ANCHOR}"></a>', "", "## What we ran against what the thesis ran", ""]
+    if not results:
+        return lines + ["No notebook has published results for this profile.", ""]
+    total = sum(float(n.run.get("wall_time_s") or n.manifest.get("wall_time_s") or 0) for n in results.values())
+    lines += ["Ours / thesis, read from each notebook's `run.json` and `manifest.json` beside the thesis's "
+              "statements (`graspsr_lib/report/thesis/budgets.yaml`, with quotes). *code* tells whether "
+              "today's library code would produce these results, by the code fingerprint the run recorded "
+              "(as `graspsr cache ls` judges cache entries), or by git history for runs that recorded none.",
+              "", markdown(budget_frame(results)), "", f"Total wall time: {format_wall_time(total)}.", ""]
+    warnings = code_warnings(results)
+    if warnings:
+        lines += warnings + [""]
+    return lines
+
+
+def first_page(results: dict[str, NotebookResults]) -> list[str]:
+    """The claims section then the budget section, as Markdown lines."""
+    return claims_section(results) + budget_section(results)
