@@ -176,6 +176,7 @@ def _execute_planned(args: argparse.Namespace, profile: Profile, roles: Any, pla
     report = write_report(results_name, results_root / results_name, [s.name for s in all_specs])
     print(_summary(results))
     print(f"report: {report}")
+    print(f"report: {report.with_suffix('.html')}")
     return 0 if all(r.status == "ok" for r in results) else 1
 
 
@@ -191,7 +192,9 @@ def cmd_report(profile: str, results_dir: Path, notebooks_dir: Path) -> int:
                 else f"no profile of that name either (profiles: {', '.join(available_profiles())})")
         raise nbs.NotebookError(f"no results folder {profile_dir} for profile {profile!r}: {hint}")
     specs = nbs.discover(notebooks_dir)
-    print(write_report(profile, profile_dir, [s.name for s in specs]))
+    report = write_report(profile, profile_dir, [s.name for s in specs])
+    print(report)
+    print(report.with_suffix(".html"))
     return 0
 
 
