@@ -121,14 +121,20 @@ def report_markdown(profile: str, profile_dir: Path, notebook_order: list[str]) 
     return "\n".join(lines).rstrip() + "\n"
 
 
-def write_report(profile: str, profile_dir: Path, notebook_order: list[str]) -> Path:
+def write_report(profile: str, profile_dir: Path, notebook_order: list[str], *, draw_figures: bool = True) -> Path:
     """Write ``REPORT.md`` and ``REPORT.html`` into ``profile_dir``; return the Markdown path.
 
     Interrupted folder swaps are recovered first (:func:`recover_published`), so a complete result
-    left aside by a kill is reported, not listed as "not run". The HTML page is self-contained
+    left aside by a kill is reported, not listed as "not run". With ``draw_figures`` the thesis figures
+    drawn from the project's own objects are drawn first (:mod:`graspsr_lib.report.thesis_figures`,
+    cached). The HTML page is self-contained
     (:mod:`graspsr_lib.report.html`), with the executed notebooks rendered beside it.
     """
     recover_published(profile_dir, notebook_order)
+    if draw_figures:
+        from graspsr_lib.report.thesis_figures import draw_thesis_figures
+
+        draw_thesis_figures(profile_dir, load_profile(profile_dir, notebook_order))
     text = report_markdown(profile, profile_dir, notebook_order)
     md_path = profile_dir / "REPORT.md"
     atomic_write_text(md_path, text)

@@ -73,11 +73,15 @@ def figure_status(profile_dir: Path, results: dict[str, NotebookResults]) -> lis
         for entry in notebook.manifest.get("outputs", []):
             if entry.get("kind") == "figure" and entry.get("thesis_ref") and not entry.get("not_run"):
                 drawn_by_notebooks.setdefault(entry["thesis_ref"], []).append(
-                    f"[`{entry['name']}`]({notebook.notebook}/{entry['name']}.png) ({notebook.notebook})")
+                    f"[`{notebook.notebook}/{entry['name']}`]({notebook.notebook}/{entry['name']}.png)")
     drawn_by_report: dict[str, list[str]] = {}
+    failed: dict[str, str] = {}
     for entry in report_figures(profile_dir):
+        if entry.get("error"):
+            failed[entry["ref"]] = f"drawing `{entry['name']}` failed: {entry['error']}"
+            continue
         drawn_by_report.setdefault(entry["ref"], []).append(
-            f"[`{entry['name']}`]({FIGURES_FOLDER}/{entry['file']}) (graspsr report)")
+            f"[`{FIGURES_FOLDER}/{entry['name']}`]({FIGURES_FOLDER}/{entry['file']})")
     status = []
     for figure in THESIS_FIGURES:
         where = drawn_by_notebooks.get(figure.ref, []) + drawn_by_report.get(figure.ref, [])
@@ -87,6 +91,8 @@ def figure_status(profile_dir: Path, results: dict[str, NotebookResults]) -> lis
                 text += "; the right half (the robot's side view) is not drawn in this build"
         elif figure.not_regenerated:
             text = "not regenerated: " + figure.not_regenerated
+        elif figure.ref in failed:
+            text = "**not drawn in this build**: " + failed[figure.ref]
         else:
             text = "**not drawn in this build**"
         status.append((figure, text))
@@ -98,7 +104,7 @@ def figures_section(profile_dir: Path, results: dict[str, NotebookResults]) -> l
     lines = [f'<a id="{FIGURES_ANCHOR}"></a>', "", "## Figures of the thesis", ""]
     for figure, where in figure_status(profile_dir, results):
         lines.append(f"- **{figure.ref}** ({figure.shows}): {where}")
-    drawn = report_figures(profile_dir)
+    drawn = [entry for entry in report_figures(profile_dir) if not entry.get("error")]
     if drawn:
         lines += ["", "Drawn by `graspsr report` from the project's own objects:", ""]
         for entry in drawn:

@@ -19,7 +19,7 @@ from graspsr_lib.report.results import NotebookResults, dotted
 CLAIMS_ANCHOR = "claims"
 BUDGET_ANCHOR = "budgets"
 #: Changed files listed per stale notebook before "and N more".
-MAX_REASONS = 6
+MAX_REASONS = 3
 
 
 def claims_section(results: dict[str, NotebookResults]) -> list[str]:
@@ -29,12 +29,13 @@ def claims_section(results: dict[str, NotebookResults]) -> list[str]:
     if frame.empty:
         return lines + ["No notebook with a claim of the thesis has published results for this profile.", ""]
     counts = Counter(frame.verdict)
-    lines += ["One row per claim, computed from the result files when this report was built. *comparable?* "
-              "says whether our number and the thesis's come from the same data, protocol and budget, and "
-              "if not which differ (the budget table below has the details); a verdict says whether our "
-              "own numbers bear the claim out, by the rule beside it, not whether they match the thesis's.",
+    shown = frame.copy()
+    shown["rule"] = [r if i == 0 or r != shown.rule.iloc[i - 1] else "as above" for i, r in enumerate(shown.rule)]
+    lines += ["Computed from the result files. *comparable?*: same data, protocol and budget as the thesis, or "
+              "what differs (details below). A verdict says whether our numbers bear the claim out by its rule, "
+              "not whether they match the thesis's.",
               "", "Verdicts: " + ", ".join(f"{word} {n}" for word, n in counts.most_common()) + ".", "",
-              markdown(frame), ""]
+              markdown(shown, notes=False), ""]
     return lines
 
 
@@ -89,11 +90,10 @@ def budget_section(results: dict[str, NotebookResults]) -> list[str]:
     if not results:
         return lines + ["No notebook has published results for this profile.", ""]
     total = sum(float(n.run.get("wall_time_s") or n.manifest.get("wall_time_s") or 0) for n in results.values())
-    lines += ["Ours / thesis, read from each notebook's `run.json` and `manifest.json` beside the thesis's "
-              "statements (`graspsr_lib/report/thesis/budgets.yaml`, with quotes). *code* tells whether "
-              "today's library code would produce these results, by the code fingerprint the run recorded "
-              "(as `graspsr cache ls` judges cache entries), or by git history for runs that recorded none.",
-              "", markdown(budget_frame(results)), "", f"Total wall time: {format_wall_time(total)}.", ""]
+    lines += ["Ours from each `run.json` / `manifest.json`, the thesis's from `report/thesis/budgets.yaml` (quoted). "
+              "*code*: would today's code produce these results, by the run's code fingerprint (as `graspsr "
+              "cache ls` judges), or by git history for runs that recorded none.",
+              "", markdown(budget_frame(results), notes=False), "", f"Total wall time: {format_wall_time(total)}.", ""]
     warnings = code_warnings(results)
     if warnings:
         lines += warnings + [""]

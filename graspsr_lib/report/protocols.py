@@ -56,9 +56,19 @@ def value_text(value: Any) -> str:
     return value if isinstance(value, str) else json.dumps(value, default=str)
 
 
+#: A grouped protocol line longer than this is cut, pointing to the provenance files that hold it whole.
+MAX_LINE = 300
+CUT_NOTE = " ... (whole in each output's `.provenance.json`)"
+
+
+def _cut(line: str) -> str:
+    return line if len(line) <= MAX_LINE else line[:MAX_LINE].rsplit(", ", 1)[0] + CUT_NOTE
+
+
 def protocol_lines(items: Mapping[str, Any]) -> list[str]:
     """Markdown bullet lines, one per top-level key: ``- `key`: value`` for a plain item, and
-    ``- `training`: `epochs` = 4, `loss.assignment` = best_anchor, ...`` for the items under a mapping."""
+    ``- `training`: `epochs` = 4, `loss.assignment` = best_anchor, ...`` for the items under a mapping
+    (cut after :data:`MAX_LINE` characters, with :data:`CUT_NOTE`)."""
     groups: dict[str, list[tuple[str, Any]]] = {}
     for key, value in items.items():
         head, _, rest = key.partition(".")
@@ -68,5 +78,5 @@ def protocol_lines(items: Mapping[str, Any]) -> list[str]:
         if len(members) == 1 and not members[0][0]:
             lines.append(f"- `{head}`: {value_text(members[0][1])}")
         else:
-            lines.append(f"- `{head}`: " + ", ".join(f"`{k}` = {value_text(v)}" for k, v in members))
+            lines.append(_cut(f"- `{head}`: " + ", ".join(f"`{k}` = {value_text(v)}" for k, v in members)))
     return lines

@@ -111,7 +111,7 @@ LOG_SUFFIXES: tuple[str, ...] = ("_folds", "_per_image", "_curve")
 #: Names of trial logs (one row per trial): linked, never inlined.
 LOG_NAMES: tuple[str, ...] = ("trials",)
 #: A table beyond the thesis is inlined only up to this many rows and columns (else linked).
-MAX_EXTRA_ROWS, MAX_EXTRA_COLUMNS = 10, 8
+MAX_EXTRA_ROWS, MAX_EXTRA_COLUMNS = 6, 6
 
 
 def raw_log(table: pd.DataFrame, name: str = "") -> bool:
@@ -130,7 +130,7 @@ def linked(table: pd.DataFrame, name: str, thesis_ref: str | None) -> bool:
 
 #: Text cells longer than this, in a column with at most :data:`MAX_NOTED_VALUES` distinct values, are
 #: printed once below the table as numbered notes.
-LONG_TEXT, MAX_NOTED_VALUES = 60, 4
+LONG_TEXT, MAX_NOTED_VALUES = 30, 4
 
 
 def _integral_floats(table: pd.DataFrame) -> pd.DataFrame:
@@ -160,9 +160,9 @@ def _noted_columns(table: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
     return out, notes
 
 
-def markdown(table: pd.DataFrame, float_digits: int = 3) -> str:
+def markdown(table: pd.DataFrame, float_digits: int = 3, *, notes: bool = True) -> str:
     """The Markdown text of ``table`` (:func:`graspsr_lib.report.tables.to_markdown_text`): whole-number
-    float columns as integers, and long repeated texts as numbered notes below the table."""
-    shown, notes = _noted_columns(_integral_floats(table))
+    float columns as integers, and (with ``notes``) long repeated texts as numbered notes below the table."""
+    shown, found = _noted_columns(_integral_floats(table)) if notes else (_integral_floats(table), [])
     text = to_markdown_text(shown, float_digits=float_digits).rstrip()
-    return text + ("\n\n" + "\n".join(f"{n}  " for n in notes).rstrip() if notes else "")
+    return text + ("\n\n" + "\n".join(f"{n}  " for n in found).rstrip() if found else "")

@@ -76,6 +76,7 @@ def _table_body(notebook: NotebookResults, entry: dict[str, Any], comparable: bo
         lines += ["Ours / thesis side by side only: the numbers come from other data, protocol or budget "
                   "(see the first page), so no differences are printed.", ""]
     if extras is not None:
+        extras = extras.dropna(axis="columns", how="all")
         lines += ["Other columns of this table:", "", markdown(extras, float_digits=2), ""]
     return lines
 
