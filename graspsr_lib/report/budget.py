@@ -180,7 +180,7 @@ def code_state(results: NotebookResults) -> CodeState:
 
     With a fingerprint (``manifest.json`` key ``code``), the reasons are those of
     :func:`graspsr_lib.common.cache.staleness` (modules whose code changed, package versions). Without
-    one, the library files changed between the run's commit and ``HEAD`` (``git diff``) are the reasons,
+    one, the library files of the run's commit modified or removed by ``HEAD`` (``git diff``) are the reasons,
     and the basis says that this is git history, not the code itself.
     """
     recorded = results.manifest.get(CODE_KEY)
@@ -195,7 +195,8 @@ def code_state(results: NotebookResults) -> CodeState:
         return CodeState(None, "commit", ("no code fingerprint and no commit recorded",))
     if commit == head and not dotted(results.run, "git.dirty"):
         return CodeState(True, "commit", ())
-    changed = _git("diff", "--name-only", commit, "HEAD", "--", "graspsr_lib")
+    # Files the run's code had and that changed since (modules added later cannot have produced it).
+    changed = _git("diff", "--name-only", "--diff-filter=MDR", commit, "HEAD", "--", "graspsr_lib")
     if changed is None:
         return CodeState(None, "commit", (f"commit {commit[:7]} is not in this repository",))
     files = [line for line in changed.splitlines() if line.endswith(".py")]

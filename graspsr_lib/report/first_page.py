@@ -78,7 +78,7 @@ def code_warnings(results: dict[str, NotebookResults]) -> list[str]:
         else:
             commit = str(dotted(notebook.run, "git.commit") or "?")[:7]
             lead = (f"recorded no code fingerprint (run before they were recorded); by git history since its "
-                    f"commit {commit}, " + (f"{len(state.reasons)} changes in graspsr_lib"
+                    f"commit {commit}, " + (f"{len(state.reasons)} of its graspsr_lib files changed"
                                             if state.current is False else "unknown"))
         lines.append(f"- **Warning**: `{notebook.notebook}` {lead}: {', '.join(reasons)}.")
     return lines
