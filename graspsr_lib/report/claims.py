@@ -13,6 +13,7 @@ import math
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import pandas as pd
 
@@ -107,6 +108,16 @@ def _thesis_accuracy(label: str, column: str) -> float:
     return float(rows[column].iloc[0]) if len(rows) == 1 and column in rows else math.nan
 
 
+def _ours_pair(pair: Any) -> str:
+    """Our side of one claim pair: the paired effect and McNemar's p (``grasp.claims.judge_claims``), or,
+    for results written before paired outcomes, the mean fold difference and its spread."""
+    if hasattr(pair, "effect_points"):
+        return (f"{_fmt(pair.effect_points, signed=True)} points on {int(pair.paired_images)} paired images over "
+                f"{int(pair.shared_folds)} folds (McNemar p = {pair.p_value:.3g})")
+    return (f"{_fmt(pair.mean_difference, signed=True)} ± {_fmt(pair.spread_of_difference)} "
+            f"points over {int(pair.shared_folds)} folds")
+
+
 def table_2_1_claims(notebook: NotebookResults, comparisons: list[Comparison]) -> list[ClaimRow]:
     """One row per claim of ``claims_table_2_1.csv`` (its pairs joined), verdict from ``claim_verdict``."""
     table, entry = notebook.table("claims_table_2_1"), notebook.output("claims_table_2_1")
@@ -121,8 +132,7 @@ def table_2_1_claims(notebook: NotebookResults, comparisons: list[Comparison]) -
             thesis_diff = _thesis_accuracy(pair.better, column) - _thesis_accuracy(pair.worse, column)
             versus = f"{pair.better} - {pair.worse}"
             thesis_parts.append(f"{_fmt(thesis_diff, signed=True)} points ({versus})")
-            ours_parts.append(f"{_fmt(pair.mean_difference, signed=True)} ± {_fmt(pair.spread_of_difference)} "
-                              f"points over {int(pair.shared_folds)} folds")
+            ours_parts.append(_ours_pair(pair))
         first = pairs.iloc[0]
         rows.append(ClaimRow("Table 2.1", f"{claim} ({first.split}-wise, Jaccard {int(first.threshold)}%)",
                              "; ".join(thesis_parts), "; ".join(ours_parts), comparability(entry, comparisons),

@@ -184,3 +184,14 @@ def test_runs_without_a_fingerprint_fall_back_to_their_commit(default_copy: Path
     md = report_markdown("default", default_copy, ORDER)
     if state.current is False:
         assert "`01_datasets` recorded no code fingerprint" in md
+
+
+def test_table_2_1_claim_cells_read_paired_outcomes_and_older_fold_differences() -> None:
+    from types import SimpleNamespace
+
+    from graspsr_lib.report.claims import _ours_pair
+
+    paired = SimpleNamespace(effect_points=12.5, paired_images=80, shared_folds=3, p_value=0.0123)
+    assert _ours_pair(paired) == "+12.5 points on 80 paired images over 3 folds (McNemar p = 0.0123)"
+    older = SimpleNamespace(mean_difference=-17.02, spread_of_difference=11.5, shared_folds=3)
+    assert _ours_pair(older).startswith("-17.0 ± 11.5 points over 3 folds")
