@@ -27,7 +27,7 @@ from typing import Any, Literal
 import numpy as np
 
 from graspsr_lib.common.cache import KEY_FILE
-from graspsr_lib.common.cpu import default_precision
+from graspsr_lib.common.precision import resolve_bf16
 from graspsr_lib.sr.datasets import find_div2k_root, read_image
 from graspsr_lib.sr.embedded import EMBEDDED_PHOTOS, embedded_names, embedded_split
 from graspsr_lib.sr.embsr import (
@@ -72,15 +72,14 @@ PRECISIONS = ("auto", "fp32", "bf16")
 """Values of the notebooks' ``precision`` parameter."""
 
 
-def training_bf16(precision: str) -> bool:
-    """Whether training runs in bfloat16 autocast: ``"bf16"`` yes, ``"fp32"`` no, ``"auto"`` only on a CPU
-    with native bf16 (:func:`graspsr_lib.common.cpu.default_precision`; emulated bf16 is several times
-    slower than fp32)."""
+def training_bf16(precision: str, *, device: str = "cpu") -> bool:
+    """Whether training runs in bfloat16 autocast: ``"bf16"`` yes, ``"fp32"`` no, ``"auto"`` only where bf16
+    is native (:func:`graspsr_lib.common.precision.resolve_bf16`: on a CPU with avx512_bf16 / AMX, since
+    emulated bf16 is several times slower than fp32; on a CUDA device that supports it)."""
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {list(PRECISIONS)}, got {precision!r}")
-    if precision == "auto":
-        return default_precision() == "bf16"
-    return precision == "bf16"
+    return resolve_bf16(precision, device=device, name="precision")
+
 
 def resolve_device(name: str) -> str:
     """``"auto"``: ``"cuda"`` when available, else ``"cpu"``; ``"cpu"`` / ``"cuda"`` as given."""
