@@ -107,7 +107,8 @@ class SRSettings:
     work at HR resolution on ``2 * patch`` pixel patches. ``edsr_budget``: the EDSR baseline at scale s
     is trained for the iterations of the EMBSR chain at s (``"chain"``: x2 one, x4 two, x8 three
     long trainings plus the re-trainings) or of one module (``"module"``). ``single_networks_at_x8``:
-    also train SRCNN and VDSR at x8 (the thesis has none).
+    also train SRCNN and VDSR at x8 (the thesis has none). ``keep_best``: with ``validation_images``,
+    every module keeps the weights of its best validation point (:attr:`TrainConfig.keep_best`).
     """
 
     sr_blocks: int = 32
@@ -145,6 +146,7 @@ class SRSettings:
     srcnn_lr: float = 1e-4
     x8_patch: int = 48
     threads: int | None = None
+    keep_best: bool = True
 
     def __post_init__(self) -> None:
         if self.edsr_budget not in ("chain", "module"):
@@ -195,7 +197,8 @@ class SRSettings:
                            patch=patch, iterations=n, lr=lr, lr_milestones=milestones, seed=self.seed,
                            bf16=self.bf16, checkpoint_every=max(1, min(1000, n)), threads=self.threads,
                            channels_last=self.channels_last, validation_images=self.validation_images,
-                           validate_every=min(self.validate_every, n) if self.validation_images else 0)
+                           validate_every=min(self.validate_every, n) if self.validation_images else 0,
+                           keep_best=self.keep_best and bool(self.validation_images))
 
     def embsr_config(self) -> EMBSRConfig:
         return EMBSRConfig(

@@ -33,7 +33,6 @@ import dataclasses
 import inspect
 import io
 import json
-import math
 import shutil
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -64,6 +63,7 @@ from graspsr_lib.common.distributed import (
     unwrap,
     wrap_model,
 )
+from graspsr_lib.sr import metrics
 from graspsr_lib.sr.networks import NETWORKS, build_network, count_parameters
 from graspsr_lib.sr.patches import DEFAULT_PATCH, ImagePair, PatchSampler, pairs_fingerprint
 
@@ -118,6 +118,10 @@ class TrainConfig:
     before the first iteration, every ``validate_every`` iterations and after the last
     (:attr:`TrainedModule.validation`). The pair builders keep the image order of their training set,
     and :func:`graspsr_lib.sr.experiments.load_sr_data` puts the held-apart images last.
+    ``keep_best`` (needs validation): the module keeps the weights of its best validation point (the
+    earliest of equal values; :attr:`TrainedModule.selected_iteration`), not those of the last
+    iteration; the curve recorded is the whole run's. The selection uses the held-apart training-side
+    images only, never evaluation images.
     """
 
     network: str
@@ -140,6 +144,7 @@ class TrainConfig:
     validation_images: int = 0
     validate_every: int = 0
     validation_crop_px: int = 96
+    keep_best: bool = False
 
     def __post_init__(self) -> None:
         if self.network not in NETWORKS:
@@ -157,6 +162,10 @@ class TrainConfig:
         if self.validation_images and not self.validate_every:
             raise ValueError("validate_every must be >= 1 when validation_images > 0")
         _check_positive_int("validation_crop_px", self.validation_crop_px)
+        if not isinstance(self.keep_best, bool):
+            raise ValueError(f"keep_best must be a bool, got {self.keep_best!r}")
+        if self.keep_best and not self.validation_images:
+            raise ValueError("keep_best needs validation_images >= 1 (the best point is chosen on them)")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
         if self.loss != "l1":
@@ -238,6 +247,8 @@ class TrainedModule:
     resumed sessions. ``path``: its cache folder, when it was saved. ``key_record``: its cache key as
     written to ``key.json`` (:meth:`CacheKey.as_record`), when known (``None`` for folders without one).
     ``distributed``: ``{"world_size", "backend"}`` of the run that trained it (``None`` when not recorded).
+    ``validation``: ``[(iterations done, PSNR dB), ...]``; ``selected_iteration``: the validation point
+    whose weights the model holds under ``config.keep_best`` (``None``: the last iteration's weights).
     """
 
     model: nn.Module
@@ -252,6 +263,7 @@ class TrainedModule:
     key_record: dict[str, Any] | None = None
     distributed: dict[str, Any] | None = None
     validation: list[tuple[int, float]] = field(default_factory=list)
+    selected_iteration: int | None = None
 
     @property
     def complete(self) -> bool:
@@ -382,6 +394,7 @@ def train_module(
         rng = np.random.default_rng(config.seed)
         history: list[float] = []
         validation: list[tuple[int, float]] = []
+        best: dict[str, Any] = {}  # keep_best: {"iteration", "psnr_db", "state"} of the best validation point
         wall_before = 0.0
         if checkpoint_path.is_file():
             state = _load_checkpoint(checkpoint_path, fingerprint, config)
@@ -391,6 +404,9 @@ def train_module(
             rng.bit_generator.state = json.loads(state["numpy_rng"])
             history = state["history"].tolist()
             validation = [(int(i), float(v)) for i, v in state["validation"].tolist()]
+            if config.keep_best and "best_model" in state:
+                best = {"iteration": int(state["best_iteration"]), "psnr_db": float(state["best_psnr_db"]),
+                        "state": state["best_model"]}
             wall_before = float(state["wall_time_s"])
         start = len(history)
         session_start = time.perf_counter()
@@ -412,6 +428,8 @@ def train_module(
                     "history": torch.tensor(history, dtype=torch.float64),
                     "validation": torch.tensor(validation, dtype=torch.float64).reshape(-1, 2),
                     "wall_time_s": wall_before + time.perf_counter() - session_start,
+                    **({"best_model": best["state"], "best_iteration": best["iteration"],
+                        "best_psnr_db": best["psnr_db"]} if best else {}),
                 },
             )
             barrier(ctx)
@@ -424,7 +442,11 @@ def train_module(
         )
         def validate(done: int) -> None:
             if crops and (not validation or validation[-1][0] != done):
-                validation.append((done, _validation_psnr(model, crops, config, device)))
+                value = _validation_psnr(model, crops, config, device)
+                validation.append((done, value))
+                if config.keep_best and (not best or value > best["psnr_db"]):
+                    best.update(iteration=done, psnr_db=value,
+                                state={k: v.detach().cpu().clone() for k, v in model.state_dict().items()})
                 model.train()
 
         try:
@@ -445,6 +467,10 @@ def train_module(
         finally:
             bar.close()
             unwrap(trained)
+        selected = None
+        if config.keep_best and best and len(history) == config.iterations:
+            model.load_state_dict(best["state"])
+            selected = int(best["iteration"])
         model.eval()
         return TrainedModule(
             model=model,
@@ -458,6 +484,7 @@ def train_module(
             key_record=key.as_record(),
             distributed=ctx.record(),
             validation=validation,
+            selected_iteration=selected,
         )
 
 
@@ -553,6 +580,7 @@ def write_module_files(module: TrainedModule, folder: Path) -> None:
         "final_loss": module.history[-1] if module.history else None,
         "seed": module.config.seed,
         "distributed": module.distributed,
+        "selected_iteration": module.selected_iteration,
         "parameters": count_parameters(module.model),
         "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "git": provenance.git_state(),
@@ -607,6 +635,7 @@ def load_module(path: Path, *, device: str | torch.device = "cpu") -> TrainedMod
         key_record=key_record,
         distributed=metadata.get("distributed"),
         validation=validation,
+        selected_iteration=metadata.get("selected_iteration"),
     )
 
 
@@ -728,8 +757,9 @@ def _validation_crop(lr: np.ndarray, target: np.ndarray, config: TrainConfig) ->
 
 def _validation_psnr(model: nn.Module, crops: Sequence[tuple[Tensor, np.ndarray]], config: TrainConfig,
                      device: torch.device) -> float:
-    """Mean RGB PSNR (dB) of ``model`` on the validation crops: outputs clipped and rounded to 8 bit,
-    ``scale + 6`` pixels shaved (the DIV2K convention; at most a quarter of a tiny crop), in the training precision."""
+    """Mean RGB PSNR (dB) of ``model`` on the validation crops, by :mod:`graspsr_lib.sr.metrics`: outputs
+    clipped and rounded to 8 bit (:func:`~graspsr_lib.sr.metrics.quantize_8bit`), ``scale + 6`` pixels
+    shaved (the DIV2K convention; at most a quarter of a tiny crop), in the training precision."""
     model.eval()
     shave = (config.scale if config.scale > 1 else 0) + 6
     values = []
@@ -738,14 +768,15 @@ def _validation_psnr(model: nn.Module, crops: Sequence[tuple[Tensor, np.ndarray]
             x = lr_crop.to(device)
             if config.channels_last:
                 x = x.contiguous(memory_format=torch.channels_last)
-            out = model(x).float().clamp(0.0, 1.0)[0].permute(1, 2, 0).cpu().numpy()
-            out = np.round(out * 255.0)
-            cut = min(shave, min(target.shape[:2]) // 4)
-            diff = out[cut:target.shape[0] - cut, cut:target.shape[1] - cut] - target[
-                cut:target.shape[0] - cut, cut:target.shape[1] - cut].astype(np.float64)
-            mse = float(np.mean(diff ** 2))
-            values.append(10.0 * math.log10(255.0 ** 2 / max(mse, 1e-12)))
+            out = model(x).float()[0].permute(1, 2, 0).cpu().numpy()
+            value = metrics.psnr(metrics.quantize_8bit(out * 255.0), target, channel="rgb",
+                                 shave=min(shave, min(target.shape[:2]) // 4))
+            values.append(min(value, MAX_VALIDATION_PSNR_DB))
     return float(np.mean(values))
+
+
+MAX_VALIDATION_PSNR_DB = 120.0
+"""A validation crop reproduced exactly counts as this PSNR (dB) in the mean (``psnr`` gives ``inf``)."""
 
 
 @contextlib.contextmanager

@@ -200,9 +200,12 @@ def untestable_methods(methods: Sequence[_MethodLike]) -> dict[tuple[int, str], 
 
 
 def convergence_columns(module: Any) -> dict[str, Any]:
-    """``converged`` (True / False / NA when no validation curve was recorded) and
-    ``val_gain_last_quarter_db`` (NaN when none) of one module, for the modules tables."""
+    """``converged`` (True / False / NA when no validation curve was recorded),
+    ``val_gain_last_quarter_db`` (NaN when none) and ``selected_iteration`` (the validation point whose
+    weights the module keeps; NA: its last iteration's) of one module, for the modules tables."""
     convergence = getattr(module, "convergence", None)
-    if convergence is None:
-        return {"converged": pd.NA, "val_gain_last_quarter_db": math.nan}
-    return {"converged": bool(convergence.converged), "val_gain_last_quarter_db": float(convergence.gain_db)}
+    selected = getattr(module, "selected_iteration", None)
+    columns = {"converged": pd.NA, "val_gain_last_quarter_db": math.nan}
+    if convergence is not None:
+        columns = {"converged": bool(convergence.converged), "val_gain_last_quarter_db": float(convergence.gain_db)}
+    return {**columns, "selected_iteration": pd.NA if selected is None else int(selected)}

@@ -251,3 +251,32 @@ def test_convergence_rule_on_curves() -> None:
     assert training.convergence_of(flat[:7], 100) is None  # nothing after 3/4 of the run
     assert training.convergence_of([], 100) is None
     assert "0.05 dB over the last quarter" in training.CONVERGENCE_RULE
+
+
+def test_keep_best_returns_the_weights_of_the_best_validation_point(tmp_path: Path) -> None:
+    rng = np.random.default_rng(2)
+    three = []
+    for _ in range(3):
+        lr = rng.integers(0, 256, (12, 14, 3), dtype=np.uint8)
+        three.append((lr, lr.repeat(2, axis=0).repeat(2, axis=1)))
+    # a rate high enough that the curve is not monotone, so the best point is not the last
+    base = dict(validation_images=1, validate_every=1, validation_crop_px=8, iterations=6, lr=0.05,
+                checkpoint_every=2)
+    last = train_module(tiny_config(**base), three, workdir=tmp_path / "last", progress=False)
+    best = train_module(tiny_config(keep_best=True, **base), three, workdir=tmp_path / "best", progress=False)
+    assert last.selected_iteration is None and best.validation == last.validation
+    points = dict(best.validation)
+    chosen = max(points, key=lambda i: (points[i], -i))
+    assert best.selected_iteration == chosen != 6  # the curve of these pairs peaks before the end
+    crops = [training._validation_crop(lr, hr, best.config) for lr, hr in three[2:]]
+    # the returned model scores the selected point's value on the held-apart crop, the last one its own
+    assert training._validation_psnr(best.model, crops, best.config, torch.device("cpu")) == pytest.approx(points[chosen])
+    assert training._validation_psnr(last.model, crops, last.config, torch.device("cpu")) == pytest.approx(points[6])
+    # a resumed run selects the same point (the best weights travel in the checkpoint); the choice is saved
+    train_module(tiny_config(keep_best=True, **base), three, workdir=tmp_path / "resumed", progress=False, stop_after=4)
+    resumed = train_module(tiny_config(keep_best=True, **base), three, workdir=tmp_path / "resumed", progress=False)
+    assert resumed.selected_iteration == chosen
+    assert_same_weights(resumed.model, best.model)
+    assert load_module(training.save_module(best, tmp_path / "saved")).selected_iteration == chosen
+    with pytest.raises(ValueError, match="keep_best needs validation_images"):
+        tiny_config(keep_best=True)

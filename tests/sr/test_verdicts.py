@@ -110,9 +110,13 @@ def test_a_method_on_a_module_that_did_not_converge_is_not_testable() -> None:
 
 
 def test_convergence_columns_of_the_modules_tables() -> None:
-    assert vd.convergence_columns(FakeModule(converged(False))) == {"converged": False, "val_gain_last_quarter_db": 0.4}
+    columns = vd.convergence_columns(FakeModule(converged(False)))
+    assert {k: columns[k] for k in ("converged", "val_gain_last_quarter_db")} == {"converged": False,
+                                                                                  "val_gain_last_quarter_db": 0.4}
+    assert columns["selected_iteration"] is pd.NA
     missing = vd.convergence_columns(SimpleNamespace())
     assert missing["converged"] is pd.NA and math.isnan(missing["val_gain_last_quarter_db"])
+    assert vd.convergence_columns(SimpleNamespace(selected_iteration=750))["selected_iteration"] == 750
 
 
 def test_the_rule_is_stored_first_with_the_verdicts() -> None:
