@@ -46,6 +46,7 @@ from torchvision.models.resnet import Bottleneck
 from graspsr_lib import paths
 from graspsr_lib.common.checkpoints import safe_load
 from graspsr_lib.common.provenance import sha256_file
+from graspsr_lib.grasp.initialisation import zero_init_residuals
 
 BACKBONES: tuple[str, ...] = ("alexnet", "darknet19", "resnet50")
 MIN_CHANNELS = 4
@@ -173,6 +174,7 @@ class ResNet50(nn.Module):
             elif isinstance(m, nn.BatchNorm2d):
                 nn.init.ones_(m.weight)
                 nn.init.zeros_(m.bias)
+        zero_init_residuals(self)  # every block starts as the identity (see grasp.initialisation)
 
     def _make_layer(self, planes: int, blocks: int, stride: int) -> nn.Sequential:
         out = planes * Bottleneck.expansion

@@ -37,6 +37,7 @@ from graspsr_lib.grasp.encoding import (
     encode_targets,
     grid_shape,
 )
+from graspsr_lib.grasp.initialisation import init_output_layer
 from graspsr_lib.common.checkpoints import CHECKPOINT_FORMAT, CheckpointError, safe_load
 from graspsr_lib.common.checkpoints import save_checkpoint as save_plain_checkpoint
 
@@ -108,6 +109,8 @@ class GraspDetector(nn.Module):
         self.config = config
         self.features = build_features(config.backbone, config.width_mult)
         self.detection = nn.Conv2d(self.features.out_channels, self.num_anchors * self.channels_per_anchor, 1)
+        init_output_layer(self.detection, num_anchors=self.num_anchors, channels_per_anchor=self.channels_per_anchor,
+                          offset=config.offset)
         mean, std = input_normalisation(config.backbone)
         self.register_buffer("input_mean", torch.tensor(mean).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("input_std", torch.tensor(std).view(1, 3, 1, 1), persistent=False)

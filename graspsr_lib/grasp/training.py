@@ -54,6 +54,7 @@ from graspsr_lib.grasp.detector import (
     GraspDetector,
     build_detector,
     load_checkpoint,
+    load_weights,
     save_checkpoint,
 )
 from graspsr_lib.grasp.loss import LossConfig, grasp_loss
@@ -116,6 +117,9 @@ class DetectorSpec:
     """What to build: the arguments of :func:`~graspsr_lib.grasp.detector.build_detector` that a run varies.
 
     ``pretrained``: path of local ImageNet weights or ``None`` (random initialisation, recorded as such).
+    ``init_from``: path of a detector checkpoint of the same configuration whose weights (all of them, the
+    output layer included) start the training: fine-tuning (e.g. the rendered-trained Ours(360) on real
+    images); ``None``: not fine-tuned.
     """
 
     backbone: str
@@ -124,14 +128,18 @@ class DetectorSpec:
     channels: str = "rgb"
     width_mult: float = 1.0
     pretrained: str | None = None
+    init_from: str | None = None
 
     def build(self, seed: int) -> GraspDetector:
-        """The detector with weights initialised from ``torch.manual_seed(seed)``."""
+        """The detector with weights initialised from ``torch.manual_seed(seed)`` (then ``init_from``'s)."""
         torch.manual_seed(seed)
-        return build_detector(
+        model = build_detector(
             self.backbone, input_size=self.input_size, width_mult=self.width_mult, offset=self.offset,
             channels=self.channels, pretrained=None if self.pretrained is None else Path(self.pretrained),
         )
+        if self.init_from is not None:
+            load_weights(model, Path(self.init_from))
+        return model
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -305,33 +313,61 @@ def _epoch(model: torch.nn.Module, optimizer: torch.optim.Optimizer, images: Seq
         group["lr"] = config.learning_rate_at(epoch)
     batches, skipped = epoch_batches(images, spec, config, epoch)
     model.train()
-    core = unwrap_for_calls(model)
     device = next(model.parameters()).device
     losses: list[float] = []
     bar = tqdm(batches, desc=f"epoch {epoch + 1}/{config.epochs}", disable=not progress or not ctx.is_main,
                leave=False, mininterval=2.0)
     for batch in bar:
         chunk = batch[shard(len(batch), ctx.rank, ctx.world_size)]
-        if chunk:
-            x = _as_batch(np.stack([network_input(s, spec.channels) for s in chunk]), config.channels_last)
-        else:  # a rank with an empty slice still takes part in the collectives
-            x = torch.zeros((0, 3, spec.input_size, spec.input_size))
-        x = x.to(device)
-        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.bf16):
-            raw = model(x)
-        if chunk:
-            targets = core.encode_targets([s.positives for s in chunk], raw.shape[-2:],
-                                          assignment=config.loss.assignment).to(device)
-            local = grasp_loss(raw.float(), targets, config.loss).total * (len(chunk) / len(batch))
-        else:
-            local = raw.float().sum() * 0.0
-        optimizer.zero_grad(set_to_none=True)
-        (local * ctx.world_size).backward()
-        optimizer.step()
-        losses.append(all_reduce_sum(float(local.detach()), ctx, device))
+        local = train_step(model, optimizer, chunk, spec.channels, config, device=device,
+                           weight=len(chunk) / len(batch) * ctx.world_size, input_size=spec.input_size)
+        losses.append(all_reduce_sum(local / ctx.world_size, ctx, device))
     row = {"train_loss": float(np.mean(losses)) if losses else 0.0, "train_images": sum(len(b) for b in batches),
            "train_skipped": skipped}
     return row, losses
+
+
+def train_step(model: torch.nn.Module, optimizer: torch.optim.Optimizer, samples: Sequence[CroppedSample],
+               channels: str, config: TrainConfig, *, device: torch.device | str, weight: float = 1.0,
+               input_size: int | None = None) -> float:
+    """One Adam step on ``samples`` (a batch, or this rank's slice of it): network input, forward (bf16
+    autocast when ``config.bf16``), target encoding, :func:`~graspsr_lib.grasp.loss.grasp_loss`, backward of
+    ``weight`` times the loss, optimiser step. Returns ``weight`` times the loss (a float).
+
+    An empty ``samples`` (a rank with an empty slice under DDP) still runs a forward and backward of a zero
+    loss on a ``(0, 3, input_size, input_size)`` batch, so that it takes part in the collectives.
+    """
+    core = unwrap_for_calls(model)
+    if samples:
+        x = _as_batch(np.stack([network_input(s, channels) for s in samples]), config.channels_last)
+    else:
+        if input_size is None:
+            raise ValueError("train_step: an empty batch needs input_size (the side of the network input)")
+        x = torch.zeros((0, 3, input_size, input_size))
+    x = x.to(device)
+    with torch.autocast(torch.device(device).type, dtype=torch.bfloat16, enabled=config.bf16):
+        raw = model(x)
+    if samples:
+        targets = core.encode_targets([s.positives for s in samples], raw.shape[-2:],
+                                      assignment=config.loss.assignment).to(device)
+        local = grasp_loss(raw.float(), targets, config.loss).total * weight
+    else:
+        local = raw.float().sum() * 0.0
+    optimizer.zero_grad(set_to_none=True)
+    local.backward()
+    optimizer.step()
+    return float(local.detach())
+
+
+def make_optimizer(model: torch.nn.Module, config: TrainConfig) -> torch.optim.Adam:
+    """Adam with ``config``'s learning rate and weight decay, in its fused form (one kernel over all the
+    parameters instead of a dozen operations per tensor: the same update to float rounding) where torch has it
+    for the parameters' device (CPU and CUDA since torch 2.4), else the plain one."""
+    parameters = list(model.parameters())
+    try:
+        return torch.optim.Adam(parameters, lr=config.learning_rate, weight_decay=config.weight_decay, fused=True)
+    except (RuntimeError, TypeError):  # no fused kernel for this device or dtype
+        return torch.optim.Adam(parameters, lr=config.learning_rate, weight_decay=config.weight_decay)
 
 
 def unwrap_for_calls(model: torch.nn.Module) -> GraspDetector:
@@ -368,7 +404,7 @@ def train_detector(spec: DetectorSpec, train: Sequence[LoadedImage], val: Sequen
     model = spec.build(config.seed).to(device)
     if config.channels_last:
         model = model.to(memory_format=torch.channels_last)
-    optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
+    optimizer = make_optimizer(model, config)
     val_samples = evaluation_samples(val, spec.input_size)
     history: list[dict[str, Any]] = []
     step_losses: list[float] = []
@@ -445,9 +481,11 @@ def run_key(spec: DetectorSpec, config: TrainConfig, dataset: CornellDataset, tr
             val_indices: Sequence[int], *, device: str = "cpu") -> CacheKey:
     """The cache key (kind :data:`CACHE_KIND`) of a run: everything that decides its weights.
 
-    Config: the spec (the ImageNet weights by file name), the training config, ``device`` and the ordered
+    Config: the spec (the ImageNet weights by file name, a fine-tuning start by its last three path parts),
+    the training config, ``device`` and the ordered
     image ids of both parts (the order decides the epochs' draws); files: the sha256 of every file read,
-    prefixed ``train:`` / ``val:`` (and ``pretrained:`` for the ImageNet weights); seeds; the code
+    prefixed ``train:`` / ``val:`` (``pretrained:`` for the ImageNet weights, ``init_from:`` for a fine-tuning
+    start); seeds; the code
     fingerprint of this module's import closure.
     """
     spec_dict = spec.as_dict()
@@ -458,6 +496,12 @@ def run_key(spec: DetectorSpec, config: TrainConfig, dataset: CornellDataset, tr
             raise FileNotFoundError(f"DetectorSpec.pretrained: no weights file at {weights}")
         spec_dict["pretrained"] = weights.name
         files[f"pretrained:{weights.name}"] = sha256_file(weights)
+    if spec.init_from is not None:
+        start = Path(spec.init_from)
+        if not start.is_file():
+            raise FileNotFoundError(f"DetectorSpec.init_from: no detector checkpoint at {start}")
+        spec_dict["init_from"] = "/".join(start.parts[-3:])
+        files[f"init_from:{spec_dict['init_from']}"] = sha256_file(start)
     return make_key(CACHE_KIND, entries=[__name__], config={
         "spec": spec_dict, "train_config": config.as_dict(), "device": str(device),
         "train_images": [int(dataset[int(i)].image_id) for i in train_indices],
