@@ -52,7 +52,7 @@ from graspsr_lib.grasp.encoding import (
     decode_boxes,
     grasp_probability,
 )
-from graspsr_lib.grasp.rectangles import grasp_to_corners, jaccard
+from graspsr_lib.grasp.jaccard_torch import jaccard_grasps
 
 
 @dataclass(frozen=True)
@@ -111,50 +111,48 @@ class LossTerms(NamedTuple):
     n_ignored: int
 
 
-def _rectangles(xy_wh: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """Corners ``(M, 4, 2)`` of boxes ``(M, 4)`` ``x, y, w, h`` at angles ``theta`` ``(M,)``, sizes clamped at 0."""
-    sizes = np.clip(xy_wh[:, 2:], 0.0, None)
-    return grasp_to_corners(np.column_stack([xy_wh[:, 0], xy_wh[:, 1], theta, sizes]))
-
-
 def _predicted_theta(raw: torch.Tensor, n_classes: int) -> torch.Tensor:
     """Angle ``(N, A, S_h, S_w)`` of the most probable class of each slot."""
     return class_to_angle(angle_logits(raw).argmax(dim=-1).float(), n_classes)
 
 
-def _ignored_slots(
-    boxes: np.ndarray, theta: np.ndarray, empty: np.ndarray, image_grasps: list[np.ndarray], threshold: float
-) -> np.ndarray:
-    """bool ``(N, A, S_h, S_w)``: empty slots whose decoded rectangle has Jaccard > ``threshold`` with a
-    ground truth of their image. Only pairs that can pass (circumscribed circles meet, areas within the
-    threshold's ratio) are measured, in one call."""
-    n = len(boxes)
-    flat_boxes, flat_theta, flat_empty = boxes.reshape(n, -1, 4), theta.reshape(n, -1), empty.reshape(n, -1)
-    slot_rows, truth_rows = [], []
-    for i, truths in enumerate(image_grasps):
-        slots = np.flatnonzero(flat_empty[i])
-        if len(truths) == 0 or len(slots) == 0:
-            continue
-        mine = flat_boxes[i, slots]
-        sizes = np.clip(mine[:, 2:], 0.0, None)
-        radius_pred, radius_truth = 0.5 * np.hypot(*sizes.T), 0.5 * np.hypot(truths[:, 3], truths[:, 4])
-        area_pred, area_truth = sizes.prod(axis=1)[:, None], (truths[:, 3] * truths[:, 4])[None, :]
-        distance = np.hypot(mine[:, None, 0] - truths[None, :, 0], mine[:, None, 1] - truths[None, :, 1])
-        # Jaccard <= min(area) / max(area), and 0 unless the circumscribed circles meet.
-        possible = (distance < radius_pred[:, None] + radius_truth) & (
-            np.minimum(area_pred, area_truth) > threshold * np.maximum(area_pred, area_truth)
-        )
-        slot_index, truth_index = np.nonzero(possible)
-        slot_rows.append(i * flat_empty.shape[1] + slots[slot_index])
-        truth_rows.append(truths[truth_index])
-    ignored = np.zeros(empty.size, dtype=bool)
-    if slot_rows:
-        slot_flat, truths_flat = np.concatenate(slot_rows), np.concatenate(truth_rows)
-        scores = jaccard(
-            _rectangles(flat_boxes.reshape(-1, 4)[slot_flat], flat_theta.reshape(-1)[slot_flat]),
-            grasp_to_corners(truths_flat),
-        )
-        ignored[slot_flat[scores > threshold]] = True
+def _padded_truths(image_grasps: list[np.ndarray], device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
+    """The ground truths of every image, ``(N, G, 5)`` float64 ``[x, y, theta, w, h]`` in cell units padded to
+    the most per image ``G``, and ``(N, G)`` bool, which are real."""
+    n, g = len(image_grasps), max((len(t) for t in image_grasps), default=0)
+    truths = np.zeros((n, g, 5))
+    valid = np.zeros((n, g), dtype=bool)
+    for i, t in enumerate(image_grasps):
+        truths[i, : len(t)] = t
+        valid[i, : len(t)] = True
+    return torch.as_tensor(truths, device=device), torch.as_tensor(valid, device=device)
+
+
+def _ignored_slots(predicted: torch.Tensor, empty: torch.Tensor, image_grasps: list[np.ndarray],
+                   threshold: float) -> torch.Tensor:
+    """bool ``(N, A, S_h, S_w)``: empty slots whose decoded rectangle (``predicted`` ``(N, A, S_h, S_w, 5)``
+    ``[x, y, theta, w, h]`` float64, cell units) has Jaccard > ``threshold`` with a ground truth of their image.
+    Only pairs that can pass (circumscribed circles meet, areas within the threshold's ratio) are measured,
+    all of the batch in one call, on the device."""
+    n = predicted.shape[0]
+    flat, flat_empty = predicted.reshape(n, -1, 5), empty.reshape(n, -1)
+    truths, valid = _padded_truths(image_grasps, predicted.device)
+    ignored = torch.zeros_like(flat_empty)
+    if truths.shape[1] == 0:
+        return ignored.reshape(empty.shape)
+    sizes = flat[..., 3:].clamp(min=0.0)
+    radius_pred, radius_truth = 0.5 * torch.hypot(sizes[..., 0], sizes[..., 1]), 0.5 * torch.hypot(truths[..., 3], truths[..., 4])
+    area_pred, area_truth = (sizes[..., 0] * sizes[..., 1])[:, :, None], (truths[..., 3] * truths[..., 4])[:, None, :]
+    distance = torch.hypot(flat[:, :, None, 0] - truths[:, None, :, 0], flat[:, :, None, 1] - truths[:, None, :, 1])
+    # Jaccard <= min(area) / max(area), and 0 unless the circumscribed circles meet.
+    possible = ((distance < radius_pred[:, :, None] + radius_truth[:, None, :])
+                & (torch.minimum(area_pred, area_truth) > threshold * torch.maximum(area_pred, area_truth))
+                & valid[:, None, :] & flat_empty[:, :, None])
+    image, slot, truth = torch.nonzero(possible, as_tuple=True)
+    if image.numel():
+        scores = jaccard_grasps(flat[image, slot], truths[image, truth])
+        passed = scores > threshold
+        ignored[image[passed], slot[passed]] = True
     return ignored.reshape(empty.shape)
 
 
@@ -191,26 +189,15 @@ def grasp_loss(raw: torch.Tensor, targets: GridTargets, config: LossConfig = Los
 
     with torch.no_grad():
         theta = _predicted_theta(raw, n_classes)
-        boxes_np = boxes.detach().cpu().numpy().astype(np.float64)
-        theta_np = theta.cpu().numpy().astype(np.float64)
-        mask_np = mask.cpu().numpy()
-        truths = np.column_stack(
-            [targets.boxes[mask].cpu().numpy().astype(np.float64), targets.theta[mask].cpu().numpy()]
-        )
-        if len(truths):
-            z_target_np = jaccard(
-                _rectangles(boxes_np[mask_np], theta_np[mask_np]),
-                grasp_to_corners(truths[:, [0, 1, 4, 2, 3]]),
-            )
-        else:
-            z_target_np = np.zeros(0)
-        z_target = torch.as_tensor(z_target_np, dtype=z.dtype, device=raw.device)
-        empty = ~mask_np
+        predicted = torch.cat([boxes[..., :2], theta[..., None], boxes[..., 2:]], dim=-1).double()
+        truth = torch.cat([targets.boxes[..., :2], targets.theta[..., None], targets.boxes[..., 2:]], dim=-1)
+        z_target = jaccard_grasps(predicted[mask], truth[mask].double()).to(z.dtype)
+        empty = ~mask
         if config.noobj_weight > 0 and config.noobj_ignore_jaccard is not None:
-            ignored_np = _ignored_slots(boxes_np, theta_np, empty, targets.image_grasps, config.noobj_ignore_jaccard)
+            ignored = _ignored_slots(predicted, empty, targets.image_grasps, config.noobj_ignore_jaccard)
         else:
-            ignored_np = np.zeros_like(empty)
-        no_object_mask = torch.as_tensor(empty & ~ignored_np, device=raw.device)
+            ignored = torch.zeros_like(empty)
+        no_object_mask = empty & ~ignored
     probability = ((z_target - z[mask]) ** 2).sum()
     no_object = (z[no_object_mask] ** 2).sum()
     total = (
@@ -226,6 +213,6 @@ def grasp_loss(raw: torch.Tensor, targets: GridTargets, config: LossConfig = Los
         probability=probability.item() / n,
         angle_class=angle_class.item() / n,
         no_object=no_object.item() / n,
-        n_matched=int(mask_np.sum()),
-        n_ignored=int(ignored_np.sum()),
+        n_matched=int(mask.sum()),
+        n_ignored=int(ignored.sum()),
     )
