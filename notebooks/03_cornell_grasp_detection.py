@@ -26,9 +26,10 @@
 # * **The thesis's claims** (offset beats no offset; 360 beats 224; Darknet-19 and ResNet-50 beat
 #   AlexNet) judged on paired per-image outcomes of the object-wise folds (McNemar's test).
 # * **Transfer**: Ours(360) and Ours(224) trained on the whole rendered dataset, scored on real Cornell
-#   images, beside a trivial baseline and beside cross-validation inside the real images.
-# * **Fig 2.8** (one image, the detections of the settings) and **Fig 1.2 left** (multigrasp on a
-#   multi-object image).
+#   images, beside a trivial baseline; and Ours(360) fine-tuned on the real training folds (object-wise),
+#   scored on the real test folds.
+# * **Fig 2.8** (one image, every row's top-5 detections marked correct or incorrect) and **Fig 1.2 left**
+#   (multigrasp on a multi-object image).
 #
 # Data: the real Cornell dataset under the data folder when present, else the Cornell-format dataset
 # rendered by the PyBullet scene (`01_datasets`). The transfer models are always trained on the rendered
@@ -48,7 +49,7 @@ other_folds: int = 1  # object-wise folds run for the other three rows [>= 0]
 image_folds: int = 1  # image-wise folds run for every row [>= 0]
 val_fraction: float = 0.15  # share of the training folds (whole objects object-wise) kept for model selection [> 0, < 1]
 min_val_images: int = 80  # at least this many validation images (more whole training objects) [>= 0]
-epochs: int = 4  # training epochs per fold [>= 1]
+epochs: int = 20  # training epochs per fold [>= 1]
 batch_size: int = 8  # images per step [>= 1]
 learning_rate: float = 0.002  # Adam learning rate (cosine decay) [> 0]
 width_darknet19: float = 0.25  # channel multiplier of Darknet-19 (1.0: the full network of the thesis) [> 0]
@@ -56,13 +57,16 @@ width_resnet50: float = 0.125  # channel multiplier of ResNet-50 [> 0]
 width_alexnet: float = 0.25  # channel multiplier of AlexNet [> 0]
 bf16: str = "auto"  # bf16 autocast; auto: only with native bf16 (CPU avx512_bf16/AMX, or GPU) [one of: auto, true, false]
 pretrained_dir: str = ""  # folder with local ImageNet weights (torchvision .pth, darknet19.weights); empty: none
-transfer_epochs: int = 5  # epochs of the transfer models trained on the whole rendered dataset [>= 1]
-real_cv_folds: int = 3  # object-wise folds of the cross-validation inside the real images (0: skip) [>= 0]
+transfer_epochs: int = 20  # epochs of the transfer models trained on the whole rendered dataset [>= 1]
+real_finetune_folds: int = 3  # object-wise folds of the real images Ours(360) is fine-tuned on (0: skip) [>= 0]
+finetune_epochs: int = 10  # epochs of each fine-tuning on a real training fold [>= 1]
+finetune_learning_rate: float = 0.0005  # Adam learning rate of the fine-tuning (cosine decay) [> 0]
 latency_repeats: int = 10  # timed forward passes per row (warm, batch 1) [>= 1]
 threads: int = 2  # torch threads [>= 1]
 device: str = "auto"  # cpu, cuda, or auto (cuda when available) [one of: auto, cpu, cuda]
 
 # %%
+import dataclasses
 import math
 from pathlib import Path
 
@@ -78,20 +82,23 @@ from graspsr_lib.grasp.cornell import find_cornell_root, load_cornell
 from graspsr_lib.grasp.detect import CACHE_KEY_ENTRY
 from graspsr_lib.grasp.detector import build_detector, save_checkpoint, weight_size_mb
 from graspsr_lib.grasp.detector_setup import SETUP_PARAMETERS, DetectorSetup
-from graspsr_lib.grasp.figures import detections_figure, learning_curves_figure, multigrasp_figure
+from graspsr_lib.grasp import fine_tune as ft
+from graspsr_lib.grasp.fig_2_8 import marked_detections, marked_detections_figure
+from graspsr_lib.grasp.figures import learning_curves_figure, multigrasp_figure
 from graspsr_lib.grasp.inference import latency_ms, multigrasp
-from graspsr_lib.grasp.rectangles import grasp_to_corners
 from graspsr_lib.grasp.sources import cornell_source, dataset_files
-from graspsr_lib.grasp.training import evaluation_samples, load_images, network_input, predict_top1
+from graspsr_lib.grasp.training import evaluation_samples, load_images, network_input
 from graspsr_lib.report.thesis_numbers import thesis_table
 from graspsr_lib.report.run import open_run
+from graspsr_lib.robot.trials import wilson_interval
 from graspsr_lib.robot.rendered_dataset import RenderedDatasetParams, build_rendered_dataset, clutter_root
 
 run = open_run("03_cornell_grasp_detection", output_dir, profile)
 run.set_seed(seed)
 torch.set_num_threads(threads)
 if dry_run:
-    k_folds, claim_folds, other_folds, image_folds, real_cv_folds, latency_repeats = 3, 1, 1, 1, 2, 1
+    k_folds, claim_folds, other_folds, image_folds, real_finetune_folds, latency_repeats = 3, 1, 1, 1, 2, 1
+    finetune_epochs = 1
 # The training setup (configs, widths, validation part, device, precision) from the parameters; 06 builds the
 # same from this notebook's parameters in its profile to find the transfer detectors by their cache key.
 setup = DetectorSetup.from_parameters({name: globals()[name] for name in SETUP_PARAMETERS}, dry_run=dry_run)
@@ -266,14 +273,18 @@ baseline_check
 # ## Transfer to real images
 #
 # Ours(360) and Ours(224) (Darknet-19, offset, RGB) trained on the whole rendered dataset, scored on every
-# real image; beside the trivial baseline fitted on the rendered data, and beside object-wise
-# cross-validation inside the real images (Ours(360) trained on the real training folds, and the trivial
-# baseline fitted on them). The trivial baseline's rendered score must lie within 10 points of its real one.
+# real image (Wilson intervals beside); beside the trivial baseline fitted on the rendered data. Then Ours(360)
+# fine-tuned on the real images: an object-wise split of the real images into folds; for each, the
+# rendered-trained Ours(360) starts from its weights, trains on the real training folds, its epoch chosen on
+# whole objects held out of them (never on a real test image), and is scored on the real test fold, beside the
+# rendered-trained model as it is and the trivial baseline fitted on the real training folds, on the same test
+# images. The trivial baseline's rendered score must lie within 10 points of its real one.
 
 # %%
 transfer = {row.label(): setup.transfer_detector(row, rendered, rendered_images, cache_root)
             for row in (ex.OURS_360, ex.OURS_224)}
-transfer_rows = []
+finetune_config = dataclasses.replace(config, epochs=finetune_epochs, learning_rate=finetune_learning_rate)
+transfer_rows, finetune_folds = [], None
 if real is not None:
     real_images = list(load_images(real, depth=False))
     for row in (ex.OURS_360, ex.OURS_224):
@@ -286,21 +297,32 @@ if real is not None:
     transfer_rows.append({"model": "trivial baseline fitted on rendered", "tested_on": "real, all images",
                           "n_images": len(real_images), "unscorable": unscorable,
                           **{ex.THRESHOLD_COLUMNS[t]: v for t, v in scores.items()}})
-    if real_cv_folds >= 2:
-        real_plan = ex.Plan(folds={(ex.OURS_360.label(), "object"): real_cv_folds}, width_mult=widths,
-                            config=config, k=real_cv_folds, val_fraction=val_fraction, seed=seed,
-                            pretrained=pretrained or None)
-        real_folds = ex.cross_validate(real, dict(enumerate(real_images)), real_plan, cache_root, device=device).per_fold
-        for label, group in real_folds.groupby("row", sort=False):
-            transfer_rows.append({"model": f"{label}, object-wise CV inside the real images", "tested_on":
-                                  f"real, {len(group)} folds", "n_images": int(group["n_test"].sum()),
-                                  "unscorable": int(group["unscorable"].sum()),
-                                  **{c: float(group[c].mean()) for c in ex.THRESHOLD_COLUMNS.values()}})
+    if real_finetune_folds >= 2:
+        finetune_folds = ft.fine_tune_folds(transfer[ex.OURS_360.label()], ex.OURS_360, real, dict(enumerate(real_images)),
+                                            finetune_config, cache_root, k=real_finetune_folds, seed=seed,
+                                            val_fraction=val_fraction, device=device).per_fold
+        for entry in ft.summarise_fine_tuning(finetune_folds).to_dict("records"):
+            transfer_rows.append({"model": f"{ex.OURS_360.label()}: {entry['model']}" if entry["model"] != ft.TRIVIAL
+                                  else entry["model"], "tested_on": f"real test folds, {entry['folds']} object-wise folds",
+                                  "n_images": entry["n_test"], "unscorable": entry["unscorable"],
+                                  **{c: entry[c] for c in ex.THRESHOLD_COLUMNS.values()}})
+        run.write_table(finetune_folds, "finetune_real_folds", caption=(
+            "Ours(360) fine-tuned on the real training folds, per fold: accuracy (%) on the real test fold of the "
+            "fine-tuned model, of the rendered-trained model as it is, and of the trivial baseline fitted on the real "
+            "training folds; epoch selected on whole objects of the real training folds"),
+            protocol={**protocol, "finetune_training": finetune_config.as_dict(), "real_images": paths.display_path(real_root)})
     transfer_table = pd.DataFrame(transfer_rows)
+    n_scored = (transfer_table["n_images"] - transfer_table["unscorable"]).clip(lower=0)
+    for column in ex.THRESHOLD_COLUMNS.values():
+        low, high = zip(*[wilson_interval(int(round(p * n / 100.0)), int(n)) if n > 0 and p == p else (math.nan, math.nan)
+                          for p, n in zip(transfer_table[column], n_scored)])
+        transfer_table[f"{column}_wilson_low"], transfer_table[f"{column}_wilson_high"] = np.multiply(low, 100), np.multiply(high, 100)
     run.write_table(transfer_table, "transfer_to_real", caption=(
         "Transfer: detectors trained on the rendered dataset scored on real Cornell images, beside the trivial "
-        "baseline and object-wise cross-validation inside the real images (accuracy %, rectangle metric)"),
-        protocol={**protocol, "transfer_training": transfer_config.as_dict(), "real_images": paths.display_path(real_root)})
+        "baseline; Ours(360) fine-tuned on the real training folds and scored on the real test folds (pooled over "
+        "the folds); accuracy %, rectangle metric, with 95% Wilson intervals"),
+        protocol={**protocol, "transfer_training": transfer_config.as_dict(),
+                  "finetune_training": finetune_config.as_dict(), "real_images": paths.display_path(real_root)})
 else:
     run.record_not_run("transfer_to_real", kind="table", caption="Transfer to real Cornell images",
                        reason="no real Cornell images: no data-dir Cornell and no reference subset")
@@ -308,8 +330,7 @@ pd.DataFrame(transfer_rows)
 
 # %%
 rendered_trivial = float(object_25.get("trivial baseline", math.nan)) if source.kind == "embedded" else math.nan
-real_trivial = next((r["25"] for r in transfer_rows if r["model"] == "trivial baseline, object-wise CV inside the real images"),
-                    math.nan)
+real_trivial = next((r["25"] for r in transfer_rows if r["model"] == ft.TRIVIAL), math.nan)
 difficulty = pd.DataFrame([{"trivial_rendered_object_25": rendered_trivial, "trivial_real_object_25": real_trivial,
                             "difference_points": rendered_trivial - real_trivial, "allowed_points": 10.0,
                             "met": bool(abs(rendered_trivial - real_trivial) <= 10.0)}])
@@ -317,33 +338,34 @@ run.write_table(pd.concat([baseline_check.assign(check="best row beats trivial b
                            difficulty.assign(check="trivial baseline on rendered within 10 points of real")]),
                 "baseline_checks", caption=(
                     "The issue's checks: the best row against the trivial baseline (object-wise, 25%), and the "
-                    "trivial baseline's rendered score against its real one (object-wise CV, 25%)"), protocol=protocol)
+                    "trivial baseline's rendered score against its real one (real test folds, fitted on the real "
+                    "training folds, 25%)"), protocol=protocol)
 difficulty
 
 # %% [markdown]
-# ## Fig 2.8: one image, the detections of every setting
+# ## Fig 2.8: one image, every row's top-5 detections marked correct or incorrect
 #
-# A test image of object-wise fold 0, with the top-1 grasp of each row's fold-0 detector (red openings,
-# blue plates) over the ground-truth positives (green).
+# A test image of object-wise fold 0; each row's fold-0 detector proposes its 5 most probable grasps after
+# rectangle NMS, each marked correct (solid green) or incorrect (dashed magenta) by the rectangle metric at
+# Jaccard 25% against the ground-truth positives (blue), all on the 360 crop (the 224 rows' proposals mapped
+# back to it). The thesis reads this figure as low resolution and simple networks missing small graspable areas.
 
 # %%
 fold0 = ex.fold_splits(cornell, "object", k=k_folds, seed=seed, val_fraction=val_fraction,
                        min_val_images=setup.min_val_images)[0]
 shown = images[int(fold0.test[0])]
-panels, crop_rgb, crop_pos = [], None, None
+display = evaluation_samples([shown], 360)[0]
+panels = []
 for row in ex.THESIS_ROWS:
     trained = models.get((row.label(), "object", 0))
-    if trained is None:
-        continue
-    sample = evaluation_samples([shown], row.input_size)[0]
-    grasp = predict_top1(trained.model, [sample], row.channels, bf16=use_bf16)
-    corners = sample.window.to_image(grasp_to_corners(grasp))
-    panels.append((row.label(), evaluation_samples([shown], 360)[0].window.to_crop(corners)))
-display = evaluation_samples([shown], 360)[0]
-fig_28 = detections_figure(display.rgb, display.positives, panels)
+    if trained is not None:
+        sample = evaluation_samples([shown], row.input_size)[0]
+        panels.append((row.label(), marked_detections(trained.model, sample, row.channels, k=5, display=display)))
+fig_28 = marked_detections_figure(display.rgb, display.positives, panels)
 run.write_figure(fig_28, "fig_2_8", caption=(
-    f"Fig 2.8: image {shown.image_id} (object {shown.object_id}, object-wise test fold 0), top-1 detection of "
-    "each setting (red/blue) over the ground-truth positives (green), 360 crop"), thesis_ref="Fig 2.8",
+    f"Fig 2.8: image {shown.image_id} (object {shown.object_id}, object-wise test fold 0), each row's top-5 "
+    "multigrasp detections (rectangle NMS) marked correct (solid green) or incorrect (dashed magenta) by the "
+    "rectangle metric at Jaccard 25%, ground-truth positives in blue, 360 crop"), thesis_ref="Fig 2.8",
     protocol=protocol, sources=["cornell"])
 
 # %% [markdown]

@@ -18,15 +18,16 @@ notebooks:
     claim_folds: 3
     other_folds: 1
     image_folds: 1
-    epochs: 4
-    transfer_epochs: 5
+    epochs: 20  # issue 11: at least 20 epochs, converged by the stated rule (was 4)
+    transfer_epochs: 20
     batch_size: 8
     learning_rate: 0.002
     width_darknet19: 0.25
     width_resnet50: 0.125
     width_alexnet: 0.25
     bf16: auto
-    real_cv_folds: 3
+    real_finetune_folds: 3
+    finetune_epochs: 10
     latency_repeats: 10
   04_div2k_sr: {}  # the notebook's defaults: 3000 iterations per module, all cores, precision by the CPU
   05_ntire2018_tracks: {}

@@ -26,7 +26,8 @@ notebooks:
     width_resnet50: 1.0
     width_alexnet: 1.0
     bf16: false
-    real_cv_folds: 3
+    real_finetune_folds: 3
+    finetune_epochs: 100
     latency_repeats: 50
     device: auto
   04_div2k_sr:

@@ -24,7 +24,8 @@ notebooks:
     width_darknet19: 0.125
     width_resnet50: 0.125
     width_alexnet: 0.125
-    real_cv_folds: 2
+    real_finetune_folds: 2
+    finetune_epochs: 1
     latency_repeats: 2
     min_val_images: 0
   04_div2k_sr:
