@@ -67,7 +67,7 @@ def test_tensor_loss_equals_the_former_loss(offset: bool) -> None:
             ignored_total += old.n_ignored
             for name in ("xy", "wh", "probability", "angle_class", "no_object"):
                 assert getattr(new, name) == pytest.approx(getattr(old, name), rel=1e-6, abs=1e-9), name
-            assert float(new.total) == pytest.approx(float(old.total), rel=1e-6)
+            assert float(new.total.detach()) == pytest.approx(float(old.total.detach()), rel=1e-6)
             new.total.backward()
             old.total.backward()
             assert torch.allclose(new_raw.grad, old_raw.grad, rtol=1e-5, atol=1e-7)
