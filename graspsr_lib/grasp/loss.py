@@ -53,6 +53,7 @@ from graspsr_lib.grasp.encoding import (
     grasp_probability,
 )
 from graspsr_lib.grasp.jaccard_torch import jaccard_grasps
+from graspsr_lib.grasp.rectangles import grasp_to_corners, jaccard
 
 
 @dataclass(frozen=True)
@@ -116,6 +117,48 @@ def _predicted_theta(raw: torch.Tensor, n_classes: int) -> torch.Tensor:
     return class_to_angle(angle_logits(raw).argmax(dim=-1).float(), n_classes)
 
 
+def _rectangles(xy_wh: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Corners ``(M, 4, 2)`` of boxes ``(M, 4)`` ``x, y, w, h`` at angles ``theta`` ``(M,)``, sizes clamped at 0."""
+    sizes = np.clip(xy_wh[:, 2:], 0.0, None)
+    return grasp_to_corners(np.column_stack([xy_wh[:, 0], xy_wh[:, 1], theta, sizes]))
+
+
+def _ignored_slots_host(
+    boxes: np.ndarray, theta: np.ndarray, empty: np.ndarray, image_grasps: list[np.ndarray], threshold: float
+) -> np.ndarray:
+    """bool ``(N, A, S_h, S_w)``: empty slots whose decoded rectangle has Jaccard > ``threshold`` with a
+    ground truth of their image. Only pairs that can pass (circumscribed circles meet, areas within the
+    threshold's ratio) are measured, in one call."""
+    n = len(boxes)
+    flat_boxes, flat_theta, flat_empty = boxes.reshape(n, -1, 4), theta.reshape(n, -1), empty.reshape(n, -1)
+    slot_rows, truth_rows = [], []
+    for i, truths in enumerate(image_grasps):
+        slots = np.flatnonzero(flat_empty[i])
+        if len(truths) == 0 or len(slots) == 0:
+            continue
+        mine = flat_boxes[i, slots]
+        sizes = np.clip(mine[:, 2:], 0.0, None)
+        radius_pred, radius_truth = 0.5 * np.hypot(*sizes.T), 0.5 * np.hypot(truths[:, 3], truths[:, 4])
+        area_pred, area_truth = sizes.prod(axis=1)[:, None], (truths[:, 3] * truths[:, 4])[None, :]
+        distance = np.hypot(mine[:, None, 0] - truths[None, :, 0], mine[:, None, 1] - truths[None, :, 1])
+        # Jaccard <= min(area) / max(area), and 0 unless the circumscribed circles meet.
+        possible = (distance < radius_pred[:, None] + radius_truth) & (
+            np.minimum(area_pred, area_truth) > threshold * np.maximum(area_pred, area_truth)
+        )
+        slot_index, truth_index = np.nonzero(possible)
+        slot_rows.append(i * flat_empty.shape[1] + slots[slot_index])
+        truth_rows.append(truths[truth_index])
+    ignored = np.zeros(empty.size, dtype=bool)
+    if slot_rows:
+        slot_flat, truths_flat = np.concatenate(slot_rows), np.concatenate(truth_rows)
+        scores = jaccard(
+            _rectangles(flat_boxes.reshape(-1, 4)[slot_flat], flat_theta.reshape(-1)[slot_flat]),
+            grasp_to_corners(truths_flat),
+        )
+        ignored[slot_flat[scores > threshold]] = True
+    return ignored.reshape(empty.shape)
+
+
 def _padded_truths(image_grasps: list[np.ndarray], device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
     """The ground truths of every image, ``(N, G, 5)`` float64 ``[x, y, theta, w, h]`` in cell units padded to
     the most per image ``G``, and ``(N, G)`` bool, which are real."""
@@ -128,7 +171,7 @@ def _padded_truths(image_grasps: list[np.ndarray], device: torch.device) -> tupl
     return torch.as_tensor(truths, device=device), torch.as_tensor(valid, device=device)
 
 
-def _ignored_slots(predicted: torch.Tensor, empty: torch.Tensor, image_grasps: list[np.ndarray],
+def _ignored_slots_device(predicted: torch.Tensor, empty: torch.Tensor, image_grasps: list[np.ndarray],
                    threshold: float) -> torch.Tensor:
     """bool ``(N, A, S_h, S_w)``: empty slots whose decoded rectangle (``predicted`` ``(N, A, S_h, S_w, 5)``
     ``[x, y, theta, w, h]`` float64, cell units) has Jaccard > ``threshold`` with a ground truth of their image.
@@ -154,6 +197,40 @@ def _ignored_slots(predicted: torch.Tensor, empty: torch.Tensor, image_grasps: l
         passed = scores > threshold
         ignored[image[passed], slot[passed]] = True
     return ignored.reshape(empty.shape)
+
+
+def probability_targets(raw: torch.Tensor, boxes: torch.Tensor, targets: GridTargets, config: LossConfig, *,
+                        on_device: bool) -> tuple[torch.Tensor, torch.Tensor]:
+    """The probability target ``z^g`` ``(M,)`` of every matched slot (the Jaccard index of its decoded rectangle,
+    at its most probable angle class, with its ground truth) and the bool ``(N, A, S_h, S_w)`` empty slots
+    spared by the ignore rule, without gradient.
+
+    ``on_device``: computed as tensor code where the tensors are (:mod:`graspsr_lib.grasp.jaccard_torch`, the
+    whole batch at once; what a GPU needs), else on the host with numpy (the metric's ``jaccard``; on a CPU
+    this is several times faster than the tensor code, whose many small float64 operations cost more than
+    the work). Both give the same values (``tests/grasp/test_loss_tensor.py``).
+    """
+    n_classes = targets.n_angle_classes
+    mask = targets.mask
+    theta = _predicted_theta(raw, n_classes)
+    use_ignore = config.noobj_weight > 0 and config.noobj_ignore_jaccard is not None
+    if on_device:
+        predicted = torch.cat([boxes[..., :2], theta[..., None], boxes[..., 2:]], dim=-1).double()
+        truth = torch.cat([targets.boxes[..., :2], targets.theta[..., None], targets.boxes[..., 2:]], dim=-1)
+        z_target = jaccard_grasps(predicted[mask], truth[mask].double()).to(torch.float32)
+        ignored = (_ignored_slots_device(predicted, ~mask, targets.image_grasps, config.noobj_ignore_jaccard)
+                   if use_ignore else torch.zeros_like(mask))
+        return z_target, ignored
+    boxes_np = boxes.detach().cpu().numpy().astype(np.float64)
+    theta_np = theta.cpu().numpy().astype(np.float64)
+    mask_np = mask.cpu().numpy()
+    truths = np.column_stack([targets.boxes[mask].cpu().numpy().astype(np.float64), targets.theta[mask].cpu().numpy()])
+    z_np = (jaccard(_rectangles(boxes_np[mask_np], theta_np[mask_np]), grasp_to_corners(truths[:, [0, 1, 4, 2, 3]]))
+            if len(truths) else np.zeros(0))
+    ignored_np = (_ignored_slots_host(boxes_np, theta_np, ~mask_np, targets.image_grasps, config.noobj_ignore_jaccard)
+                  if use_ignore else np.zeros_like(mask_np))
+    return (torch.as_tensor(z_np, dtype=torch.float32, device=raw.device),
+            torch.as_tensor(ignored_np, device=raw.device))
 
 
 def grasp_loss(raw: torch.Tensor, targets: GridTargets, config: LossConfig = LossConfig()) -> LossTerms:
@@ -188,16 +265,8 @@ def grasp_loss(raw: torch.Tensor, targets: GridTargets, config: LossConfig = Los
     angle_class = F.cross_entropy(angle_logits(raw)[mask].float(), targets.angle_class[mask], reduction="sum")
 
     with torch.no_grad():
-        theta = _predicted_theta(raw, n_classes)
-        predicted = torch.cat([boxes[..., :2], theta[..., None], boxes[..., 2:]], dim=-1).double()
-        truth = torch.cat([targets.boxes[..., :2], targets.theta[..., None], targets.boxes[..., 2:]], dim=-1)
-        z_target = jaccard_grasps(predicted[mask], truth[mask].double()).to(z.dtype)
-        empty = ~mask
-        if config.noobj_weight > 0 and config.noobj_ignore_jaccard is not None:
-            ignored = _ignored_slots(predicted, empty, targets.image_grasps, config.noobj_ignore_jaccard)
-        else:
-            ignored = torch.zeros_like(empty)
-        no_object_mask = empty & ~ignored
+        z_target, ignored = probability_targets(raw, boxes, targets, config, on_device=raw.device.type != "cpu")
+        no_object_mask = ~mask & ~ignored
     probability = ((z_target - z[mask]) ** 2).sum()
     no_object = (z[no_object_mask] ** 2).sum()
     total = (

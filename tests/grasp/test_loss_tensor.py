@@ -1,5 +1,5 @@
-"""The loss's tensor code (torch Jaccard on the device, the batch's ignore rule at once) against the former
-numpy loss (``tests/grasp/reference_loss.py``, main a0bc012) and the torch Jaccard against the metric's."""
+"""The loss (host targets on a CPU, tensor code elsewhere: torch Jaccard on the device, the batch's ignore rule
+at once; both compared here) against the former numpy loss (``tests/grasp/reference_loss.py``, main a0bc012) and the torch Jaccard against the metric's."""
 from __future__ import annotations
 
 import numpy as np
@@ -8,7 +8,8 @@ import torch
 
 from graspsr_lib.grasp.encoding import THESIS_ANCHORS, encode_targets
 from graspsr_lib.grasp.jaccard_torch import grasp_corners, jaccard_corners, jaccard_grasps
-from graspsr_lib.grasp.loss import LossConfig, grasp_loss
+from graspsr_lib.grasp.encoding import decode_boxes
+from graspsr_lib.grasp.loss import LossConfig, grasp_loss, probability_targets
 from graspsr_lib.grasp.rectangles import grasp_to_corners, jaccard
 from tests.grasp import reference_loss
 
@@ -70,5 +71,10 @@ def test_tensor_loss_equals_the_former_loss(offset: bool) -> None:
             assert float(new.total.detach()) == pytest.approx(float(old.total.detach()), rel=1e-6)
             new.total.backward()
             old.total.backward()
+            # the tensor code (what a GPU runs) gives the host's targets, here on CPU tensors
+            boxes = decode_boxes(raw, offset=offset, anchors=anchors)
+            z_device, ignored_device = probability_targets(raw, boxes, targets, config, on_device=True)
+            z_host, ignored_host = probability_targets(raw, boxes, targets, config, on_device=False)
+            assert torch.allclose(z_device, z_host, atol=1e-6) and torch.equal(ignored_device, ignored_host)
             assert torch.allclose(new_raw.grad, old_raw.grad, rtol=1e-5, atol=1e-7)
     assert ignored_total > 0, "the random batches must exercise the ignore rule"
