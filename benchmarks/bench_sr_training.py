@@ -78,12 +78,14 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=6, help="interleaved rounds (6 or more give a verdict)")
     parser.add_argument("--steps", type=int, default=10, help="training steps per timed run")
     parser.add_argument("--threads", type=int, default=len(os.sched_getaffinity(0)))
+    parser.add_argument("--timeout", type=float, default=600.0,
+                        help="seconds one timed subprocess may run (raise it on a loaded machine)")
     args = parser.parse_args()
     rows = {}
     for label, (network, scale) in MODULES.items():
         setup = SETUP.format(steps=args.steps, network=network, scale=scale)
         result = compare_commits(args.before, STATEMENT, setup=setup, rounds=args.rounds, threads=args.threads,
-                                 repeats=2, warmup=0)
+                                 repeats=2, warmup=0, timeout_s=args.timeout)
         summary = result["summary"]
         before_s, after_s = summary["before"]["median_s"], summary["after"]["median_s"]
         rows[label] = {

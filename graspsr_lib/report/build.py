@@ -13,8 +13,9 @@ from graspsr_lib.report.first_page import first_page
 from graspsr_lib.report.html import write_html
 from graspsr_lib.report.figure_list import figures_section
 from graspsr_lib.report.results import NotebookResults, load_profile
+from graspsr_lib.report.rules import collect_rules, data_texts, refer, refer_repeats, rules_section
 from graspsr_lib.report.run import MANIFEST_FILE
-from graspsr_lib.report.sections import PROTOCOLS_NOTE, output_sections, protocol_section
+from graspsr_lib.report.sections import PROTOCOLS_NOTE, notebook_common, output_sections, protocol_section
 
 
 #: Tables and figures in the order the thesis presents them.
@@ -92,15 +93,16 @@ def _notebook_of(results: dict[str, NotebookResults], entry: dict[str, Any]) -> 
 
 
 def report_markdown(profile: str, profile_dir: Path, notebook_order: list[str]) -> str:
-    """Text of REPORT.md for ``profile``: the first page (claims, budgets), the figures of the thesis,
-    each notebook's protocol once, then every output in thesis order with its verdicts and files."""
+    """Text of REPORT.md for ``profile``: the first page (claims, budgets), the rules (each stated once
+    and linked by name everywhere else: :mod:`graspsr_lib.report.rules`), the figures of the thesis, each
+    notebook's protocol once, then every output in thesis order with its verdicts and files."""
     results = load_profile(profile_dir, notebook_order)
     lines = [f"# graspsr results: profile `{profile}`", "",
              "The first page says which claims of the thesis our results bear out, and what we ran against "
              "what the thesis ran. Then the thesis's figures (which are drawn, and why the others are not), "
              "each notebook's protocol once, and every table and figure the notebooks wrote, in thesis "
              "order, each with its files and `.provenance.json`.", "",
-             "Contents: [claims](#claims) · [budgets](#budgets) · [figures of the thesis](#figures) · "
+             "Contents: [claims](#claims) · [budgets](#budgets) · [rules](#rules) · [figures of the thesis](#figures) · "
              "[protocols](#protocols) · [outputs](#outputs)", ""]
     missing = [nb for nb in notebook_order if nb not in results]
     if missing:
@@ -110,14 +112,18 @@ def report_markdown(profile: str, profile_dir: Path, notebook_order: list[str]) 
         lines += ["**Latest attempts that failed:**", ""]
         lines += [f"- `{notebook}`: {note}" for notebook, note in failures.items()]
         lines.append("")
-    lines += first_page(results)
-    lines += figures_section(profile_dir, results)
-    lines += ['<a id="protocols"></a>', "", "## Protocols, once per notebook", "", PROTOCOLS_NOTE, ""]
+    rules = collect_rules(results)
+    lines.append(refer("\n".join(first_page(results)), rules))
+    lines += rules_section(rules)
+    body = figures_section(profile_dir, results)
+    body += ['<a id="protocols"></a>', "", "## Protocols, once per notebook", "", PROTOCOLS_NOTE, ""]
     for notebook in results.values():
-        lines += protocol_section(notebook)
+        body += protocol_section(notebook)
     ordered = [(_notebook_of(results, e), e) for e in collect_outputs(profile_dir, notebook_order)]
-    lines += ['<a id="outputs"></a>', "", "## Outputs in thesis order", ""]
-    lines += output_sections(ordered)
+    body += ['<a id="outputs"></a>', "", "## Outputs in thesis order", ""]
+    body += output_sections(ordered)
+    repeated = data_texts(results, {name: notebook_common(nb) for name, nb in results.items()})
+    lines.append(refer_repeats(refer("\n".join(body), rules), repeated))
     return "\n".join(lines).rstrip() + "\n"
 
 

@@ -18,7 +18,9 @@ from typing import Any
 import pandas as pd
 
 from graspsr_lib.report.budget import Comparison, comparability, compare_budget, load_budgets
+from graspsr_lib.report.protocols import flatten
 from graspsr_lib.report.results import NotebookResults, find_output
+from graspsr_lib.report.rules import is_rule_key
 from graspsr_lib.report.thesis_numbers import THESIS_TABLES, thesis_table
 
 HOLDS, CONTRADICTED, NOT_RESOLVED, NOT_RUN = "holds", "contradicted", "not resolved", "not run"
@@ -239,19 +241,54 @@ def _ranking_text(thesis_name: str) -> str:
 _NTIRE_TABLES = {"Table 3.3": "table_3_3", "Table 3.4": "table_3_4", "Table 3.5": "table_3_5"}
 
 
+#: The paired-difference evidence the SR verdicts record after the verdict word:
+#: ``"A - B: mean d = +0.200 dB, SE = 0.010 dB, n = 5 (rule: > 0.05 dB and > 2 SE)"``.
+_PAIRED = re.compile(r"(?:(?P<pair>[^;:()]+? - [^;:()]+?): )?mean d = (?P<d>[+-]?\d+(?:\.\d+)?|nan) dB, "
+                     r"SE = (?P<se>\d+(?:\.\d+)?|nan) dB, n = (?P<n>\d+)(?: \(rule: [^)]*\))?")
+
+
+def paired_evidence(text: str) -> tuple[str, str]:
+    """``("+0.200 dB (SE 0.010, n = 5)", what else the text says)`` from a verdict's rule-or-effect text;
+    ``("", text)`` when it holds no paired evidence. The rule's thresholds are dropped (the rule is
+    stated once, in the report's rules)."""
+    match = _PAIRED.search(text)
+    if match is None:
+        return "", text
+    short = f"{match['d']} dB (SE {match['se']}, n = {match['n']})"
+    rest = (text[:match.start()] + text[match.end():]).strip(" ;")
+    return short, re.sub(r"\s*;\s*;\s*", "; ", rest)
+
+
+def compact_evidence(text: str) -> str:
+    """``text`` with each paired evidence shortened in place: ``"A - B: d = +0.200 dB (SE 0.010, n = 5)"``."""
+    return _PAIRED.sub(lambda m: (f"{m['pair']}: " if m["pair"] else "")
+                       + f"d = {m['d']} dB (SE {m['se']}, n = {m['n']})", text)
+
+
+def _rule_texts(entry: dict[str, Any]) -> list[str]:
+    """The rule texts of an output's protocol (items whose key names a rule), in order."""
+    return [str(v) for k, v in flatten(entry.get("protocol") or {}).items() if is_rule_key(k) and v]
+
+
 def sr_claims(notebook: NotebookResults, comparisons: list[Comparison], thesis_ref: str) -> list[ClaimRow]:
-    """One row per verdict recorded by the outputs of ``notebook`` with ``thesis_ref`` (Tables 3.1-3.5)."""
+    """One row per verdict recorded by the outputs of ``notebook`` with ``thesis_ref`` (Tables 3.1-3.5):
+    *ours* is the paired evidence (mean difference, its SE and the image count) where the verdict holds
+    one, else the difference of our means; *rule* is the output's rule, then whatever else the verdict
+    says (a module that had not converged)."""
     rows = []
     for entry in notebook.outputs_for(thesis_ref):
         table = notebook.table(entry["name"])
-        rule_text = (entry.get("protocol") or {}).get("rule")
+        rules = _rule_texts(entry)
         for claim, text in (entry.get("verdicts") or {}).items():
+            if is_rule_key(claim):  # the rule stored beside the verdicts (stated once in ## Rules)
+                continue
             verdict, rest = split_verdict(str(text))
+            evidence, reason = paired_evidence(rest)
             ours, thesis = _ordering_numbers(table, claim)
             thesis_text = (f"{_fmt(thesis, 3, signed=True)} dB" if not math.isnan(thesis)
                            else _ranking_text(_NTIRE_TABLES[thesis_ref]) if thesis_ref in _NTIRE_TABLES else "-")
-            ours_text = f"{_fmt(ours, 3, signed=True)} dB" if not math.isnan(ours) else rest or "-"
-            rule = "; ".join(part for part in (str(rule_text) if rule_text else "", rest) if part)
+            ours_text = evidence or (f"{_fmt(ours, 3, signed=True)} dB" if not math.isnan(ours) else reason or "-")
+            rule = "; ".join(part for part in (*rules, reason) if part)
             rows.append(ClaimRow(thesis_ref, claim, thesis_text, ours_text, comparability(entry, comparisons),
                                  verdict, rule or "as recorded by the notebook"))
     return rows

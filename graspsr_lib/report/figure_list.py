@@ -73,7 +73,7 @@ def figure_status(profile_dir: Path, results: dict[str, NotebookResults]) -> lis
         for entry in notebook.manifest.get("outputs", []):
             if entry.get("kind") == "figure" and entry.get("thesis_ref") and not entry.get("not_run"):
                 drawn_by_notebooks.setdefault(entry["thesis_ref"], []).append(
-                    f"[`{notebook.notebook}/{entry['name']}`]({notebook.notebook}/{entry['name']}.png)")
+                    f"[{entry['name']}]({notebook.notebook}/{entry['name']}.png)")
     drawn_by_report: dict[str, list[str]] = {}
     failed: dict[str, str] = {}
     for entry in report_figures(profile_dir):
@@ -81,7 +81,7 @@ def figure_status(profile_dir: Path, results: dict[str, NotebookResults]) -> lis
             failed[entry["ref"]] = f"drawing `{entry['name']}` failed: {entry['error']}"
             continue
         drawn_by_report.setdefault(entry["ref"], []).append(
-            f"[`{FIGURES_FOLDER}/{entry['name']}`]({FIGURES_FOLDER}/{entry['file']})")
+            f"[{entry['name']}]({FIGURES_FOLDER}/{entry['file']})")
     status = []
     for figure in THESIS_FIGURES:
         where = drawn_by_notebooks.get(figure.ref, []) + drawn_by_report.get(figure.ref, [])

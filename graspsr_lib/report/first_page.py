@@ -6,6 +6,7 @@ read or derived from the result files (see :mod:`graspsr_lib.report.claims` and
 """
 from __future__ import annotations
 
+import re
 from collections import Counter
 
 import pandas as pd
@@ -22,15 +23,65 @@ BUDGET_ANCHOR = "budgets"
 MAX_REASONS = 3
 
 
+_AT_SCALE = re.compile(r"^(?P<head>.*?) at x(?P<scale>\d+)(?P<tail>.*)$")
+
+
+def _joined(values: list[str], scales: list[str]) -> str:
+    """One cell for rows of several scales: the value once when all agree, else ``x2: a; x4: b``."""
+    if len(set(values)) == 1:
+        return values[0]
+    return "; ".join(f"x{s}: {v}" for s, v in zip(scales, values))
+
+
+def _union(values: list[str]) -> str:
+    """The ``"; "``-separated parts of ``values``, each once, in order."""
+    parts = [p for v in values for p in v.split("; ") if p]
+    return "; ".join(dict.fromkeys(parts))
+
+
+def collapse_scales(frame: pd.DataFrame) -> pd.DataFrame:
+    """Claims that differ only in their scale (``"A > B at x2"``, ``"... at x4"``) as one row
+    ``"A > B at x2 / x4"``: thesis, ours and verdict per scale where they differ, the rule's parts once."""
+    groups: dict[tuple[str, ...], list[tuple[str, pd.Series]]] = {}
+    order: list[tuple[str, ...]] = []
+    for _, row in frame.iterrows():
+        match = _AT_SCALE.match(str(row["claim"]))
+        key = ((row["thesis ref"], match["head"], match["tail"], row["comparable?"]) if match
+               else ("", str(len(order)), "", ""))
+        if key not in groups:
+            groups[key] = []
+            order.append(key)
+        groups[key].append((match["scale"] if match else "", row))
+    rows = []
+    for key in order:
+        members = groups[key]
+        if len(members) == 1:
+            rows.append(members[0][1].to_dict())
+            continue
+        scales = [s for s, _ in members]
+        first = members[0][1]
+        rows.append({"thesis ref": first["thesis ref"],
+                     "claim": f"{key[1]} at {' / '.join('x' + s for s in scales)}{key[2]}",
+                     "thesis": _joined([str(r["thesis"]) for _, r in members], scales),
+                     "ours": _joined([str(r["ours"]) for _, r in members], scales),
+                     "comparable?": first["comparable?"],
+                     "verdict": _joined([str(r["verdict"]) for _, r in members], scales),
+                     "rule": _union([str(r["rule"]) for _, r in members])})
+    return pd.DataFrame(rows, columns=list(frame.columns))
+
+
 def claims_section(results: dict[str, NotebookResults]) -> list[str]:
-    """``## Claims of the thesis`` with one row per claim and a count of the verdicts."""
+    """``## Claims of the thesis``: a count of the verdicts, then the claims, those that differ only in
+    their scale on one row (:func:`collapse_scales`)."""
     frame = claims_frame(results)
     lines = [f'<a id="{CLAIMS_ANCHOR}"></a>', "", "## Claims of the thesis", ""]
     if frame.empty:
         return lines + ["No notebook with a claim of the thesis has published results for this profile.", ""]
     counts = Counter(frame.verdict)
-    shown = frame.copy()
-    shown["rule"] = [r if i == 0 or r != shown.rule.iloc[i - 1] else "as above" for i, r in enumerate(shown.rule)]
+    shown = collapse_scales(frame)
+    for column in ("thesis ref", "comparable?", "rule"):  # a value repeated from the row above is said once
+        shown[column] = [v if i == 0 or v != shown[column].iloc[i - 1] else "as above"
+                         for i, v in enumerate(shown[column])]
     lines += ["Computed from the result files. *comparable?*: same data, protocol and budget as the thesis, or "
               "what differs (details below). A verdict says whether our numbers bear the claim out by its rule, "
               "not whether they match the thesis's.",

@@ -8,12 +8,15 @@ from __future__ import annotations
 
 from typing import Any
 
-from graspsr_lib.report.claims import CLAIM_OUTPUTS, SR_REFS
+import pandas as pd
+
+from graspsr_lib.report.claims import CLAIM_OUTPUTS, SR_REFS, compact_evidence
 from graspsr_lib.report.budget import compare_budget, is_comparable, load_budgets
-from graspsr_lib.report.protocols import common_protocol, protocol_changes, protocol_lines, value_text
+from graspsr_lib.report.protocols import CUT_NOTE, common_protocol, protocol_changes, protocol_lines, value_text
 from graspsr_lib.report.readable import (beside_tables, linked, markdown, memory_of_thesis, paired_values,
                                          raw_log, success_grid)
 from graspsr_lib.report.results import NotebookResults
+from graspsr_lib.report.rules import is_rule_key
 from graspsr_lib.report.thesis_numbers import THESIS_TABLES
 
 
@@ -22,9 +25,16 @@ def anchor(name: str) -> str:
     return f"protocol-{name}"
 
 
-def _sources_text(sources: list[dict[str, Any]]) -> str:
+def _sources_text(sources: list[dict[str, Any]], stated: str | None = None) -> str:
+    """The data sources, one clause each; a note equal to ``stated`` (the protocol's ``data`` line, printed
+    below it) is referred to, not repeated."""
+    def note(source: dict[str, Any]) -> str:
+        if not source.get("note"):
+            return ""
+        return "; see `data` below" if source["note"] == stated else f"; {source['note']}"
+
     parts = [f"{s['name']} ({s['role']}, {s['kind']}, {s['n_files']} files"
-             + (f", `{s['root']}`" if s.get("root") else "") + (f"; {s['note']}" if s.get("note") else "") + ")"
+             + (f", `{s['root']}`" if s.get("root") else "") + note(s) + ")"
              for s in sources]
     return "; ".join(parts) if parts else "none recorded"
 
@@ -42,12 +52,12 @@ PROTOCOLS_NOTE = ("Each notebook's data and the protocol its outputs share; an o
 
 def protocol_section(notebook: NotebookResults) -> list[str]:
     """``### <notebook>``: its data sources and common protocol, stated once."""
+    common = notebook_common(notebook)
     lines = [f'<a id="{anchor(notebook.notebook)}"></a>', "", f"### {notebook.notebook}", "",
-             f"- Data: {_sources_text(notebook.manifest.get('data_sources', []))}",
+             f"- Data: {_sources_text(notebook.manifest.get('data_sources', []), common.get('data'))}",
              f"- Seeds: {value_text(notebook.manifest.get('seeds', {}))}",
              f"- Executed notebook: [`notebooks/{notebook.notebook}.ipynb`](notebooks/{notebook.notebook}.ipynb); "
              f"files: [`{notebook.notebook}/`]({notebook.notebook}/)", ""]
-    common = notebook_common(notebook)
     if common:
         lines += protocol_lines(common) + [""]
     return lines
@@ -94,16 +104,18 @@ def output_section(notebook: NotebookResults, entry: dict[str, Any], common: dic
         lines += _table_body(notebook, entry, comparable)
     else:
         lines += [f"![{entry['name']}]({notebook.notebook}/{entry['name']}.png)", ""]
-    verdicts = entry.get("verdicts") or {}
+    verdicts = {k: v for k, v in (entry.get("verdicts") or {}).items() if not is_rule_key(k)}
     if verdicts and (entry.get("name") in CLAIM_OUTPUTS or entry.get("thesis_ref") in SR_REFS):
         lines.append(f"- Verdicts ({len(verdicts)}): in the [claims table](#claims)")
     else:
-        lines += [f"- **{claim}**: {verdict}" for claim, verdict in verdicts.items()]
+        lines += [f"- **{claim}**: {compact_evidence(str(verdict))}" for claim, verdict in verdicts.items()]
     changes = protocol_changes(entry.get("protocol") or {}, common)
     protocol_link = f"[{notebook.notebook}](#{anchor(notebook.notebook)})"
     if changes:
-        lines.append(f"- Protocol: as {protocol_link}, with: " + "; ".join(
-            line.removeprefix("- ") for line in protocol_lines(changes)))
+        line = f"- Protocol: as {protocol_link}, with: " + "; ".join(
+            item.removeprefix("- ") for item in protocol_lines(changes))
+        lines.append(line if len(line) <= MAX_CHANGES_LINE
+                     else line[:MAX_CHANGES_LINE].rsplit("; ", 1)[0] + CUT_NOTE)
     elif entry.get("protocol"):
         lines.append(f"- Protocol: as {protocol_link}")
     notebook_sources = {s["name"] for s in notebook.manifest.get("data_sources", [])}
@@ -113,16 +125,55 @@ def output_section(notebook: NotebookResults, entry: dict[str, Any], common: dic
     return lines + [""]
 
 
+#: An output's protocol changes are cut after this many characters (whole in its ``.provenance.json``).
+MAX_CHANGES_LINE = 600
+#: Captions in the beyond-the-thesis table are cut after this many characters (whole in the manifest).
+MAX_CAPTION = 200
+
+BEYOND_NOTE = ("Outputs the thesis has no table or figure for, one row each: the heading links the CSV or PNG; "
+               "the protocol of each is its notebook's (above) with what it changes in its `.provenance.json`.")
+
+
+def beyond_section(ordered: list[tuple[NotebookResults, dict[str, Any]]]) -> list[str]:
+    """``### Beyond the thesis``: one row per output without a thesis reference (linked file, caption,
+    verdict count), then the verdicts of those that record any, as short bullets."""
+    if not ordered:
+        return []
+    rows, verdict_lines = [], []
+    for notebook, entry in ordered:
+        main_file = next((f for f in entry.get("files", []) if f.endswith((".csv", ".png"))), None)
+        name = entry["name"]
+        link = f"[{name}]({notebook.notebook}/{main_file})" if main_file else name
+        verdicts = {k: v for k, v in (entry.get("verdicts") or {}).items() if not is_rule_key(k)}
+        what = entry.get("caption", "")
+        if len(what) > MAX_CAPTION:
+            what = what[:MAX_CAPTION].rsplit(" ", 1)[0] + " ..."
+        if entry.get("not_run"):
+            what = f"**not run**: {entry['not_run']} ({what})" if what else f"**not run**: {entry['not_run']}"
+        rows.append({"output": link, "what": what,
+                     "verdicts": len(verdicts) or ""})
+        if verdicts:
+            verdict_lines += [f"- **{name}**:"] + [f"  - {claim}: {compact_evidence(str(verdict))}"
+                                                   for claim, verdict in verdicts.items()]
+    lines = ['<a id="beyond"></a>', "", "### Beyond the thesis", "", BEYOND_NOTE, "",
+             markdown(pd.DataFrame(rows), notes=False), ""]
+    return lines + (["Their verdicts:", ""] + verdict_lines + [""] if verdict_lines else [])
+
+
 def output_sections(ordered: list[tuple[NotebookResults, dict[str, Any]]]) -> list[str]:
-    """The sections of ``ordered`` (notebook, manifest entry) pairs, in that order."""
+    """The sections of ``ordered`` (notebook, manifest entry) pairs, in that order: one section per output
+    with a thesis reference, then :func:`beyond_section` for the others."""
     budgets = load_budgets()
     commons = {}
     comparisons = {}
     lines: list[str] = []
+    beyond = [(notebook, entry) for notebook, entry in ordered if not entry.get("thesis_ref")]
     for notebook, entry in ordered:
+        if not entry.get("thesis_ref"):
+            continue
         if notebook.notebook not in commons:
             commons[notebook.notebook] = notebook_common(notebook)
             comparisons[notebook.notebook] = compare_budget(notebook, budgets.get(notebook.notebook, []))
         comparable = is_comparable(entry, comparisons[notebook.notebook])
         lines += output_section(notebook, entry, commons[notebook.notebook], comparable)
-    return lines
+    return lines + beyond_section(beyond)

@@ -128,7 +128,14 @@ def test_raw_logs_are_linked_with_their_caption(default_copy: Path) -> None:
     md = report_markdown("default", default_copy, ORDER)
     for notebook, name in (("06_robot_trials", "trials"), ("02_calibration", "calibration_curve"),
                            ("03_cornell_grasp_detection", "table_2_1_folds")):
-        section = md[md.index(f"[{name}]({notebook}/{name}.csv)"):]
+        start = md.index(f"[{name}]({notebook}/{name}.csv)")
+        line_start = md.rfind("\n", 0, start) + 1
+        if md.startswith("| ", line_start):  # a row of the beyond-the-thesis table: the link and its caption
+            row = md[line_start:md.index("\n", start)]
+            caption = load_notebook(default_copy, notebook).output(name)["caption"]
+            assert caption[:60] in row and row.count(" | ") <= 3, name
+            continue
+        section = md[start:]
         section = section[:section.index("\n### ")]
         assert "linked: [`" in section and section.count("\n|") == 0, name
 

@@ -59,7 +59,7 @@ def test_drawings_are_cached_by_their_code(tmp_path: Path, monkeypatch: pytest.M
     draw_thesis_figures(profile, results, cache)
     assert calls == [1], "the second build takes the drawing from the cache"
     status = dict((f.ref, text) for f, text in figure_status(profile, {}))
-    assert status["Fig 3.4"].startswith("drawn: [`figures/fig_test`](figures/fig_test.png)")
+    assert status["Fig 3.4"].startswith("drawn: [fig_test](figures/fig_test.png)")
 
 
 def test_a_failed_drawing_is_listed_with_its_reason(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

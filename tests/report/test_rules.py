@@ -1,0 +1,91 @@
+"""Rules stated once and linked, the paired evidence shortened, claims of several scales on one row, and
+the outputs beyond the thesis in one table."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from graspsr_lib.report.claims import compact_evidence, paired_evidence
+from graspsr_lib.report.first_page import collapse_scales
+from graspsr_lib.report.results import NotebookResults
+from graspsr_lib.report.rules import collect_rules, data_texts, refer, refer_repeats, rules_section
+from graspsr_lib.report.sections import beyond_section
+
+NOISE = "'A beats B' is judged on the per-image paired differences d_i over the same images: holds when ..." * 2
+CONVERGENCE = "converged = validation PSNR gains less than 0.05 dB over the last quarter of the iterations, " * 2
+
+
+def notebook(name: str, outputs: list[dict]) -> NotebookResults:
+    return NotebookResults(name, Path(name), {"outputs": outputs}, {})
+
+
+def test_rules_are_collected_once_named_by_their_key_and_linked() -> None:
+    results = {"04": notebook("04", [
+        {"name": "t31", "protocol": {"noise rule": NOISE, "channel": "rgb"}},
+        {"name": "t32", "protocol": {"noise rule": NOISE, "modules": {"convergence_rule": CONVERGENCE}}},
+        {"name": "claims", "protocol": {"rule": "short rule"}},  # too short to name: stays in place
+        {"name": "other", "protocol": {"noise rule": NOISE.upper()}},  # another text under the same name
+    ])}
+    rules = collect_rules(results)
+    assert [(r.name, r.text) for r in rules] == [("noise rule", NOISE.strip()), ("convergence rule", CONVERGENCE.strip()),
+                                                ("noise rule (2)", NOISE.upper().strip())]
+    text = refer(f"holds: {NOISE.strip()}; EDSR had not converged ({CONVERGENCE.strip()}); short rule", rules)
+    assert text == "holds: [noise rule](#rules); EDSR had not converged ([convergence rule](#rules)); short rule"
+    section = "\n".join(rules_section(rules))
+    assert section.count(NOISE.strip()) == 1 and '<a id="rules"></a>' in section
+
+
+def test_a_long_data_description_is_stated_once_then_linked() -> None:
+    data = "embedded photographs split by scene group (seed 0): train [...] evaluation [...] " * 3
+    results = {"04_div2k_sr": notebook("04_div2k_sr", [])}
+    phrases = data_texts(results, {"04_div2k_sr": {"data": data}})
+    assert phrases == [(data, "the data of [04_div2k_sr](#protocol-04_div2k_sr)")]
+    text = refer_repeats(f"- `data`: {data}\n*caption ({data})*\n[4] {data}", phrases)
+    assert text.count(data) == 1 and text.startswith(f"- `data`: {data}")
+    assert text.count("the data of [04_div2k_sr](#protocol-04_div2k_sr)") == 2
+    assert data_texts(results, {"04_div2k_sr": {"data": "short"}}) == []
+
+
+def test_paired_evidence_is_shortened_and_its_thresholds_dropped() -> None:
+    text = ("EDSR: module ab had not converged (x); EDSR - Bicubic: mean d = +1.959 dB, SE = 0.424 dB, n = 5 "
+            "(rule: > 0.05 dB and > 2 SE)")
+    assert paired_evidence(text) == ("+1.959 dB (SE 0.424, n = 5)", "EDSR: module ab had not converged (x)")
+    assert paired_evidence("no evidence here") == ("", "no evidence here")
+    assert compact_evidence("holds: A - B: mean d = -0.100 dB, SE = 0.020 dB, n = 3 (rule: > 0.05 dB)") == (
+        "holds: A - B: d = -0.100 dB (SE 0.020, n = 3)")
+
+
+def test_claims_that_differ_only_in_scale_share_a_row() -> None:
+    columns = ["thesis ref", "claim", "thesis", "ours", "comparable?", "verdict", "rule"]
+    frame = pd.DataFrame([
+        ["Table 3.1", "EDSR > Bicubic at x2", "-", "+2.0 dB", "no: data", "not testable at this budget", "R; EDSR x2 not converged"],
+        ["Table 3.1", "EDSR > Bicubic at x4", "-", "+1.0 dB", "no: data", "holds", "R"],
+        ["Table 3.1", "EMBSR > EDSR at x4", "+0.1 dB", "+0.2 dB", "no: data", "holds", "R"],
+        ["Table 2.2", "Ours(360) succeeds in 90% of grasps", "90%", "27%", "no: data", "contradicted", "Q"],
+    ], columns=columns)
+    shown = collapse_scales(frame)
+    assert list(shown.claim) == ["EDSR > Bicubic at x2 / x4", "EMBSR > EDSR at x4", "Ours(360) succeeds in 90% of grasps"]
+    first = shown.iloc[0]
+    assert first.ours == "x2: +2.0 dB; x4: +1.0 dB" and first.thesis == "-"
+    assert first.verdict == "x2: not testable at this budget; x4: holds"
+    assert first.rule == "R; EDSR x2 not converged"
+    # a verdict still flips its row: the joined verdict reads the per-scale values
+    frame.loc[1, "verdict"] = "contradicted"
+    assert collapse_scales(frame).iloc[0].verdict == "x2: not testable at this budget; x4: contradicted"
+
+
+def test_outputs_beyond_the_thesis_are_one_table_with_links_and_captions() -> None:
+    nb = notebook("04_div2k_sr", [])
+    entries = [
+        {"name": "set5_benchmark", "files": ["set5_benchmark.csv"], "caption": "Mean PSNR on Set5.",
+         "verdicts": {"noise rule": NOISE, "EMBSR > Bicubic at x4 (Set5)": "holds: EMBSR - Bicubic: mean d = +2.000 dB, "
+                      "SE = 0.300 dB, n = 5 (rule: > 0.05 dB and > 2 SE)"}},
+        {"name": "fig_x", "files": ["fig_x.png", "fig_x.pdf"], "caption": "x" * 300},
+    ]
+    text = "\n".join(beyond_section([(nb, e) for e in entries]))
+    assert "| [set5_benchmark](04_div2k_sr/set5_benchmark.csv) | Mean PSNR on Set5. | 1 |" in text
+    assert "[fig_x](04_div2k_sr/fig_x.png)" in text and "x" * 300 not in text  # long captions are cut
+    assert "EMBSR > Bicubic at x4 (Set5): holds: EMBSR - Bicubic: d = +2.000 dB (SE 0.300, n = 5)" in text
+    assert NOISE not in text  # the rule is stated in ## Rules, not with each output
+    assert beyond_section([]) == []
