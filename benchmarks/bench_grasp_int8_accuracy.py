@@ -1,0 +1,232 @@
+"""Accuracy change from int8: the transfer Ours(360) detector, ONNX Runtime fp32 against its int8 copy, on >= 500
+held-out images.
+
+int8 is post-training static quantisation (:func:`graspsr_lib.grasp.export.quantize_detector_int8`: ONNX
+Runtime ``quantize_static``, QDQ, per-channel int8 weights, uint8 activations, MinMax calibration) of the
+detector notebook 03 trains on the whole rendered dataset (``results/<profile>/03_cornell_grasp_detection/
+ours360.pt``), calibrated on ``--calibration-images`` images of that dataset (the images it trained on).
+
+The evaluation images are ones no model was trained on:
+
+* ``rendered_heldout``: a second rendered dataset (:data:`HELDOUT`: another seed, so other scenes, poses,
+  cameras and textures) with every image of an object whose source mesh is in the training dataset removed
+  (whole held-out objects);
+* ``real``: the Cornell reference subset, when present (the detector never saw a real image).
+
+Each image goes through the label-free evaluation crop; the top-1 grasp is scored by the rectangle metric at
+Jaccard 25/30/35/40%, once with the fp32 graph and once with the int8 graph, both in ONNX Runtime on
+``--threads`` threads. Target: int8 loses at most 1 point at Jaccard 25% over all images.
+
+int8 is *offered* only on a CPU with VNNI (``avx512_vnni`` / ``avx_vnni`` / AMX-INT8); elsewhere
+(``int8_refusal``) it is quantised here with ``allow_slow`` for this measurement only, its timings show the
+emulated kernels, and the record says that the speed claim cannot be checked on this CPU.
+
+Writes ``results/benchmarks/grasp_int8_accuracy.json``.
+Run: ``.venv/bin/python benchmarks/bench_grasp_int8_accuracy.py [--profile default] [--checkpoint PATH]
+[--calibration-images 64] [--max-images N] [--threads 2] [--no-build]``.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from graspsr_lib import paths
+from graspsr_lib.common.benchmarks import write_benchmark
+from graspsr_lib.common.cpu import cpu_capabilities
+from graspsr_lib.common.roofline import gemm_limit_gflops, limit_context
+from graspsr_lib.grasp.cornell import CornellDataset, find_cornell_root, load_cornell
+from graspsr_lib.grasp.crop import CroppedSample
+from graspsr_lib.grasp.detect import TRAINING_NOTEBOOK, default_checkpoint, load_committed_detector
+from graspsr_lib.grasp.export import OnnxDetector, export_detector, int8_refusal, quantize_detector_int8
+from graspsr_lib.grasp.metric import THESIS_JACCARD_THRESHOLDS, rectangle_metric_at_thresholds
+from graspsr_lib.grasp.training import accuracy, evaluation_samples, load_images, network_input
+from graspsr_lib.robot.rendered_dataset import RenderedDatasetParams, build_rendered_dataset, is_built
+
+NAME = "grasp_int8_accuracy"
+TARGET_LOSS_POINTS = 1.0
+"""Largest accuracy loss from int8 allowed at Jaccard 25%, percentage points (issue 16)."""
+TARGET_THRESHOLD = 0.25
+MIN_IMAGES = 500
+HELDOUT = dataclasses.replace(RenderedDatasetParams.default(), seed=1, n_objects=170, n_clutter_images=0)
+"""The held-out rendered dataset: the default one's settings with seed 1 and 170 objects (about 630 views,
+no clutter scenes), so that >= 500 views remain once the objects shared with the training dataset are removed."""
+BATCH = 8
+
+
+def mesh_source(object_name: str) -> str:
+    """The source mesh of a rendered object name (``blob474_broad`` -> ``blob474``)."""
+    return object_name.split("_", 1)[0]
+
+
+def training_sources(dataset: CornellDataset) -> set[str]:
+    """Source meshes of every object of the training dataset (clutter scenes list each of their objects)."""
+    sources = set()
+    for line in (dataset.root / "z.txt").read_text().splitlines():
+        fields = line.split()
+        if len(fields) >= 3:
+            sources.add(mesh_source(fields[2]))
+    return sources
+
+
+def heldout_indices(heldout: CornellDataset, seen: set[str]) -> list[int]:
+    """Indices of the held-out images whose object's source mesh the training dataset does not hold."""
+    return [i for i, sample in enumerate(heldout) if mesh_source(sample.object_name) not in seen]
+
+
+def top1(detector: OnnxDetector, samples: list[CroppedSample], channels: str) -> tuple[np.ndarray, float]:
+    """Top-1 grasps ``(N, 5)`` (crop pixels) of ``samples`` and the seconds per image (batches of :data:`BATCH`)."""
+    out, seconds = [], 0.0
+    for start in range(0, len(samples), BATCH):
+        x = torch.from_numpy(np.stack([network_input(s, channels) for s in samples[start:start + BATCH]]))
+        tic = time.perf_counter()
+        raw = detector(x)
+        seconds += time.perf_counter() - tic
+        decoded = detector.decode(raw.float())
+        best = decoded.probability.argmax(dim=1)
+        out.append(decoded.grasps[torch.arange(len(best)), best].double().numpy())
+    return (np.concatenate(out) if out else np.zeros((0, 5))), seconds / max(len(samples), 1)
+
+
+def compare(fp32: np.ndarray, int8: np.ndarray, samples: list[CroppedSample]) -> dict[str, Any]:
+    """Accuracies, change (int8 - fp32, points) and flipped images per threshold for one image set."""
+    acc_fp32, unscorable = accuracy(fp32, samples)
+    acc_int8, _ = accuracy(int8, samples)
+    scorable = [i for i, s in enumerate(samples) if s.scorable]
+    positives = [samples[i].positives for i in scorable]
+    ok_fp32 = rectangle_metric_at_thresholds(fp32[scorable], positives) if scorable else {}
+    ok_int8 = rectangle_metric_at_thresholds(int8[scorable], positives) if scorable else {}
+    by_threshold = {}
+    for t in THESIS_JACCARD_THRESHOLDS:
+        a, b = ok_fp32.get(t, np.zeros(0, bool)), ok_int8.get(t, np.zeros(0, bool))
+        by_threshold[f"{int(round(100 * t))}"] = {
+            "fp32_accuracy": acc_fp32[t], "int8_accuracy": acc_int8[t], "change_points": acc_int8[t] - acc_fp32[t],
+            "images_lost": int((a & ~b).sum()), "images_gained": int((~a & b).sum())}
+    shift = np.linalg.norm(int8[:, :2] - fp32[:, :2], axis=1) if len(fp32) else np.zeros(0)
+    return {"n_images": len(samples), "unscorable": unscorable, "by_threshold": by_threshold,
+            "centre_shift_px_median": float(np.median(shift)) if len(shift) else float("nan"),
+            "centre_shift_px_max": float(shift.max()) if len(shift) else float("nan")}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--profile", default="default", help="profile whose notebook-03 checkpoint is read")
+    parser.add_argument("--checkpoint", type=Path, default=None, help="detector checkpoint (default: the profile's)")
+    parser.add_argument("--calibration-images", type=int, default=64, help="training images for calibration")
+    parser.add_argument("--max-images", type=int, default=None, help="at most this many images per set (quick check)")
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--no-build", action="store_true", help="fail instead of rendering the held-out dataset")
+    args = parser.parse_args()
+    if args.threads < 1 or args.calibration_images < 1 or (args.max_images is not None and args.max_images < 1):
+        parser.error("--threads, --calibration-images and --max-images must be at least 1")
+    torch.set_num_threads(args.threads)
+    checkpoint = args.checkpoint or default_checkpoint(args.profile)
+    if not checkpoint.is_file():
+        parser.error(f"no detector checkpoint at {checkpoint}: run `graspsr run {TRAINING_NOTEBOOK} --profile "
+                     f"{args.profile}` first, or pass --checkpoint")
+    loaded = load_committed_detector(checkpoint)
+    config = loaded.model.config
+    if config.channels != "rgb":
+        parser.error(f"{checkpoint}: the exported graph takes RGB; this detector is {config.channels.upper()}")
+    size = config.input_size[0]
+    training_params = RenderedDatasetParams.default()
+    if not is_built(training_params):
+        parser.error("the default rendered dataset (the detector's training images, for calibration) is not in the "
+                     "cache: build it with `graspsr data build --size default`")
+    if args.no_build and not is_built(HELDOUT):
+        parser.error("the held-out rendered dataset is not in the cache (run without --no-build to render it)")
+    training = load_cornell(build_rendered_dataset(training_params, progress=False))
+    heldout = load_cornell(build_rendered_dataset(HELDOUT, progress=True))
+
+    # Calibration: a seeded draw of the training images, through the same label-free evaluation crop.
+    rng = np.random.default_rng(0)
+    picked = sorted(rng.choice(len(training), size=min(args.calibration_images, len(training)), replace=False))
+    calibration = [network_input(s, "rgb") for s in evaluation_samples(
+        load_images(training, picked, depth=False, progress=False), size)]
+
+    seen = training_sources(training)
+    kept = heldout_indices(heldout, seen)
+    sets = {"rendered_heldout": (heldout.root, heldout, kept)}
+    real_root = find_cornell_root(paths.reference_dir()) if paths.reference_dir() is not None else None
+    if real_root is not None:
+        real = load_cornell(real_root)
+        sets["real"] = (real_root, real, list(range(len(real))))
+    caps = cpu_capabilities()
+    refusal = int8_refusal(allow_slow=False, caps=caps)
+    load_before = os.getloadavg()
+    with tempfile.TemporaryDirectory(prefix="graspsr_int8_") as folder:
+        fp32_path = export_detector(loaded.model, Path(folder) / "detector.onnx", checkpoint=checkpoint).onnx
+        tic = time.perf_counter()
+        int8_path = quantize_detector_int8(fp32_path, calibration, Path(folder) / "detector_int8.onnx",
+                                           allow_slow=True, caps=caps)
+        quantise_seconds = time.perf_counter() - tic
+        fp32_detector = OnnxDetector(fp32_path, "onnxruntime", threads=args.threads)
+        int8_detector = OnnxDetector(int8_path, "onnxruntime", threads=args.threads)
+        per_set, all_fp32, all_int8, all_samples, timing = {}, [], [], [], {"fp32": [], "int8": []}
+        for name, (root, dataset, indices) in sets.items():
+            indices = indices if args.max_images is None else indices[:args.max_images]
+            samples = evaluation_samples(load_images(dataset, indices, depth=False, progress=False), size)
+            fp32, fp32_s = top1(fp32_detector, samples, "rgb")
+            int8, int8_s = top1(int8_detector, samples, "rgb")
+            per_set[name] = {"root": paths.display_path(root), "images_in_dataset": len(dataset),
+                             "seconds_per_image_fp32": fp32_s, "seconds_per_image_int8": int8_s,
+                             **compare(fp32, int8, samples)}
+            timing["fp32"].append((fp32_s, len(samples)))
+            timing["int8"].append((int8_s, len(samples)))
+            all_fp32.append(fp32), all_int8.append(int8)
+            all_samples += samples
+    load_after = os.getloadavg()
+    overall = compare(np.concatenate(all_fp32), np.concatenate(all_int8), all_samples)
+    loss = -overall["by_threshold"][f"{int(round(100 * TARGET_THRESHOLD))}"]["change_points"]
+    mean_s = {k: sum(s * n for s, n in v) / max(sum(n for _, n in v), 1) for k, v in timing.items()}
+    record = {
+        "description": __doc__.splitlines()[0] + " " + __doc__.splitlines()[1],
+        "checkpoint": paths.display_path(checkpoint), "detector": config.describe(),
+        "weights_warnings": loaded.warnings,
+        "quantisation": "ONNX Runtime quantize_static, QDQ, per-channel int8 weights, uint8 activations, MinMax",
+        "calibration": {"dataset": "default rendered dataset (the detector's training images)",
+                        "images": len(calibration), "seed": 0},
+        "heldout_dataset": {"params": dataclasses.asdict(HELDOUT),
+                            "rule": "views of objects whose source mesh is in the training dataset removed",
+                            "views_rendered": len(heldout), "views_kept": len(kept),
+                            "training_sources": len(seen)},
+        "protocol": "label-free 360 evaluation crop, top-1 grasp, rectangle metric (Jaccard > t, angle < 30 deg), "
+                    "images without a positive in the crop not scored; fp32 and int8 graphs both in ONNX Runtime",
+        "n_images": overall["n_images"], "min_images": MIN_IMAGES, "enough_images": overall["n_images"] >= MIN_IMAGES,
+        "target": f"int8 loses at most {TARGET_LOSS_POINTS} point at Jaccard {TARGET_THRESHOLD:.0%} (all images)",
+        "loss_points_at_25": loss, "target_met": bool(loss <= TARGET_LOSS_POINTS),
+        "all": overall, "sets": per_set,
+        "seconds_per_image": mean_s, "int8_speedup_over_fp32": mean_s["fp32"] / mean_s["int8"],
+        "quantise_seconds": quantise_seconds, "onnxruntime_threads": args.threads,
+        "int8_offered_here": refusal is None, "int8_refusal": refusal,
+        "speed_claim_checkable_here": refusal is None,
+        "speed_note": ("this CPU has VNNI: the int8 timings are the real kernels" if refusal is None else
+                       "this CPU has no VNNI (nor AMX-INT8): int8 kernels are emulated, so the timings here "
+                       "do not test the issue's int8 speed claim (>= 1.5x the best fp32); only the accuracy "
+                       "change is measured"),
+        "load_average_before_after": [load_before, load_after],
+        "roofline": {**limit_context("fp32", threads=args.threads),
+                     "limit_int8": gemm_limit_gflops("int8", args.threads)},
+    }
+    out = write_benchmark(NAME, record)
+    counts = ", ".join(f"{name}: {entry['n_images']}" for name, entry in per_set.items())
+    print(f"{overall['n_images']} held-out images ({counts}), {overall['unscorable']} unscorable")
+    for t, v in overall["by_threshold"].items():
+        print(f"  Jaccard {t}%: fp32 {v['fp32_accuracy']:.2f}  int8 {v['int8_accuracy']:.2f}  "
+              f"change {v['change_points']:+.2f} points  (lost {v['images_lost']}, gained {v['images_gained']})")
+    print(f"per image: fp32 {1e3 * mean_s['fp32']:.1f} ms, int8 {1e3 * mean_s['int8']:.1f} ms "
+          f"({record['int8_speedup_over_fp32']:.2f}x); {record['speed_note']}")
+    print(f"target (loss <= {TARGET_LOSS_POINTS} point at 25%): {'met' if record['target_met'] else 'NOT met'}; "
+          f"{'enough' if record['enough_images'] else 'FEWER than'} {MIN_IMAGES} images")
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
