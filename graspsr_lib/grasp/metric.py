@@ -16,12 +16,22 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from graspsr_lib.grasp.rectangles import angle_difference, grasp_to_corners, jaccard, opening_angle
+from graspsr_lib.grasp.rectangles import (
+    grasp_to_corners,
+    jaccard,
+    jaccard_careful,
+    opening_angle,
+    opening_angle_difference,
+)
 
 THESIS_JACCARD_THRESHOLDS: tuple[float, ...] = (0.25, 0.30, 0.35, 0.40)
 """Jaccard thresholds at which the thesis reports Cornell accuracy (Table 2.1: 25%, 30%, 35%, 40%)."""
 STANDARD_JACCARD_THRESHOLD = 0.25
 STANDARD_ANGLE_THRESHOLD_DEG = 30.0
+BORDERLINE = 1e-9
+"""A pair whose Jaccard index (fast path) lies within this of a threshold being judged is recomputed on
+the careful path (:func:`~graspsr_lib.grasp.rectangles.jaccard_careful`), so an index that equals a
+threshold up to rounding (integer boxes give exact fractions) is judged exactly as the earlier code did."""
 
 
 def as_rectangle_corners(rectangles: np.ndarray, name: str) -> np.ndarray:
@@ -113,18 +123,33 @@ def best_jaccard_within_angle(
         The rectangle metric at threshold ``j`` is ``best > j``, so one call scores every threshold.
     """
     _check_thresholds(None, angle_threshold_deg)
+    return _best_jaccard(predictions, ground_truths, angle_threshold_deg, ())
+
+
+def _best_jaccard(predictions: np.ndarray, ground_truths: Sequence[np.ndarray], angle_threshold_deg: float,
+                  thresholds: Sequence[float]) -> np.ndarray:
+    """:func:`best_jaccard_within_angle`, the pairs within :data:`BORDERLINE` of one of ``thresholds``
+    recomputed on the careful path."""
     predicted, truths, owner = _pair_up(predictions, ground_truths)
     if predicted.shape[0] == 0:
         return np.zeros(0)
     one_each = owner.shape[0] == predicted.shape[0]  # one ground truth per image: owner is 0, 1, 2, ...
     predicted_angle = opening_angle(predicted)
-    close = angle_difference(predicted_angle if one_each else predicted_angle[owner],
-                             opening_angle(truths)) < np.deg2rad(angle_threshold_deg)
+    close = opening_angle_difference(predicted_angle if one_each else predicted_angle[owner],
+                                     opening_angle(truths)) < np.deg2rad(angle_threshold_deg)
     if close.all():  # no angle rejects: score every pair without gathering copies
         scores = jaccard(predicted if one_each else predicted[owner], truths)
     else:
         scores = np.zeros(truths.shape[0])
         scores[close] = jaccard(predicted[owner[close]], truths[close])
+    if len(thresholds):
+        borderline = np.zeros(scores.shape, dtype=bool)
+        for threshold in thresholds:
+            borderline |= np.abs(scores - threshold) <= BORDERLINE
+        borderline &= close
+        if borderline.any():
+            pairs = np.flatnonzero(borderline)
+            scores[pairs] = jaccard_careful(predicted[owner[pairs]], truths[pairs])
     first_of_image = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])  # every image has a ground truth
     return np.maximum.reduceat(scores, first_of_image)
 
@@ -151,7 +176,7 @@ def rectangle_metric(
         Jaccard index ``> jaccard_threshold``. Its mean is the accuracy of the thesis's tables.
     """
     _check_thresholds(jaccard_threshold, angle_threshold_deg)
-    best = best_jaccard_within_angle(predictions, ground_truths, angle_threshold_deg=angle_threshold_deg)
+    best = _best_jaccard(predictions, ground_truths, angle_threshold_deg, (jaccard_threshold,))
     return best > jaccard_threshold
 
 
@@ -165,7 +190,7 @@ def rectangle_metric_at_thresholds(
     """:func:`rectangle_metric` at several Jaccard thresholds from one geometry pass: threshold -> ``(N,)`` bool."""
     for threshold in jaccard_thresholds:
         _check_thresholds(threshold, angle_threshold_deg)
-    best = best_jaccard_within_angle(predictions, ground_truths, angle_threshold_deg=angle_threshold_deg)
+    best = _best_jaccard(predictions, ground_truths, angle_threshold_deg, tuple(jaccard_thresholds))
     return {float(threshold): best > threshold for threshold in jaccard_thresholds}
 
 
@@ -190,10 +215,14 @@ def rectangle_metric_matrix(
     _check_thresholds(jaccard_threshold, angle_threshold_deg)
     predicted = as_rectangle_corners(predictions, "predictions")
     truths = as_rectangle_corners(ground_truths, "ground_truths")
-    close = angle_difference(opening_angle(predicted)[:, None], opening_angle(truths)[None, :]) < np.deg2rad(
+    close = opening_angle_difference(opening_angle(predicted)[:, None], opening_angle(truths)[None, :]) < np.deg2rad(
         angle_threshold_deg
     )
     rows, cols = np.nonzero(close)
     matches = np.zeros(close.shape, dtype=bool)
-    matches[rows, cols] = jaccard(predicted[rows], truths[cols]) > jaccard_threshold
+    scores = jaccard(predicted[rows], truths[cols])
+    borderline = np.flatnonzero(np.abs(scores - jaccard_threshold) <= BORDERLINE)
+    if borderline.size:
+        scores[borderline] = jaccard_careful(predicted[rows[borderline]], truths[cols[borderline]])
+    matches[rows, cols] = scores > jaccard_threshold
     return matches

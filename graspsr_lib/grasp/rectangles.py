@@ -14,12 +14,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from graspsr_lib.grasp.overlap import jaccard_settled
+
 _DEGENERATE_AREA = 1e-12
 """A quad whose area is below this fraction of its squared longest edge counts as zero-area."""
 _TOLERANCE = 1e-12
 """Slack, relative to the longest edge of a pair, of the inside and on-segment tests in :func:`jaccard`."""
-_CHUNK = 4096
-"""Pairs per vectorised block in :func:`jaccard` (bounds the temporary memory)."""
+_CHUNK = 8192
+"""Pairs per vectorised block in :func:`jaccard` (bounds the temporary memory; 8192 was the fastest of
+2048-32768 on a 2-core AVX-512 Xeon)."""
 _NEXT = np.array([1, 2, 3, 0])
 """Index of the next corner round a quad."""
 
@@ -64,6 +67,23 @@ def wrap_angle(theta: np.ndarray, period: float = np.pi) -> np.ndarray:
         raise ValueError(f"period: expected a positive number of radians, got {period}")
     wrapped = np.mod(np.asarray(theta, dtype=np.float64), period)
     return np.where(wrapped >= period, wrapped - period, wrapped)
+
+
+def _wrap_half_turn(theta: np.ndarray) -> np.ndarray:
+    """:func:`wrap_angle` (period ``pi``) of float64 angles ``theta`` (any shape) known to lie in
+    ``[-pi, pi]``, the same values (for these inputs ``np.mod`` adds ``pi`` to a negative angle and nothing
+    else), without ``np.mod``'s division; a new array."""
+    wrapped = theta.copy()
+    np.add(theta, np.pi, out=wrapped, where=theta < 0)
+    np.subtract(wrapped, np.pi, out=wrapped, where=wrapped >= np.pi)
+    return wrapped
+
+
+def opening_angle_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`angle_difference` of angles ``a``, ``b`` (broadcast) already wrapped into ``[0, pi)`` (e.g. from
+    :func:`opening_angle`): the same values, faster (their difference lies in ``(-pi, pi)``)."""
+    difference = _wrap_half_turn(np.subtract(a, b, dtype=np.float64))
+    return np.minimum(difference, np.pi - difference)
 
 
 def angle_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -112,7 +132,7 @@ def _opening_angle(quads: np.ndarray) -> np.ndarray:
     x, y = quads[..., 0], quads[..., 1]
     dx = (x[..., 1] - x[..., 0]) + (x[..., 2] - x[..., 3])
     dy = (y[..., 1] - y[..., 0]) + (y[..., 2] - y[..., 3])
-    return wrap_angle(np.arctan2(-dy, dx))
+    return _wrap_half_turn(np.arctan2(-dy, dx))  # arctan2 lies in [-pi, pi]: wrap_angle's values
 
 
 def grasp_to_corners(grasps: np.ndarray) -> np.ndarray:
@@ -152,6 +172,9 @@ def jaccard(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     Returns:
         ``(N,)`` Jaccard index in ``[0, 1]``.
 
+    Blocks of pairs go through the fast path first (:mod:`graspsr_lib.grasp.overlap`: the same
+    computation written for speed, for pairs that need no tolerance decision); the pairs it hands back
+    (touching, collinear or near-degenerate, possibly non-convex) are computed as described next.
     The intersection area is computed exactly (up to float rounding), without rasterisation, by Green's
     theorem: each edge of one quad is clipped to the other quad (Cyrus-Beck: an interval of the edge per
     half-plane, no polygon is built or sorted), and the pieces inside sum to the area (it agrees with
@@ -177,13 +200,32 @@ def jaccard(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     second = np.broadcast_to(second, leading + (4, 2)).reshape(-1, 4, 2)
     result = np.empty(first.shape[0])
     for start in range(0, first.shape[0], _CHUNK):
-        stop = start + _CHUNK
-        result[start:stop] = _jaccard_block(first[start:stop], second[start:stop], start, leading)
+        stop = min(start + _CHUNK, first.shape[0])
+        block, settled = jaccard_settled(first[start:stop], second[start:stop])
+        if not settled.all():  # odd pairs (touching, collinear, degenerate, maybe non-convex): careful path
+            redo = np.flatnonzero(~settled)
+            block[redo] = _jaccard_block(first[start + redo], second[start + redo], start + redo, leading)
+        result[start:stop] = block
     return result.reshape(leading)
 
 
-def _jaccard_block(a: np.ndarray, b: np.ndarray, start: int, leading: tuple[int, ...]) -> np.ndarray:
-    """Jaccard index ``(n,)`` of finite quads ``a``, ``b`` ``(n, 4, 2)``, pairs ``start`` on of ``leading``.
+def jaccard_careful(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`jaccard` of pairs ``a``, ``b`` ``(N, 4, 2)`` on the careful path alone (the code before the fast
+    path, values bit for bit): the rectangle metric recomputes the few pairs whose fast value lies within
+    rounding of a threshold with it, so its booleans are those of the earlier code."""
+    first, second = _as_corners(a, "a"), _as_corners(b, "b")
+    if first.shape != second.shape or first.ndim != 3:
+        raise ValueError(f"a and b: expected corners (N, 4, 2) of the same N, got {first.shape} and {second.shape}")
+    result = np.empty(first.shape[0])
+    for start in range(0, first.shape[0], _CHUNK):
+        index = np.arange(start, min(start + _CHUNK, first.shape[0]))
+        result[index] = _jaccard_block(first[index], second[index], index, first.shape[:1])
+    return result
+
+
+def _jaccard_block(a: np.ndarray, b: np.ndarray, index: np.ndarray, leading: tuple[int, ...]) -> np.ndarray:
+    """Jaccard index ``(n,)`` of finite quads ``a``, ``b`` ``(n, 4, 2)``, the careful path: ``index`` ``(n,)``
+    the flat positions of the pairs in ``leading`` (named by the error for a non-convex quad).
 
     Coordinates are held corner-major, ``(4, n)`` per axis, so every reduction over corners is an
     elementwise operation on rows.
@@ -196,10 +238,10 @@ def _jaccard_block(a: np.ndarray, b: np.ndarray, start: int, leading: tuple[int,
         bad = _non_convex(x, y, squared)
         if bad.any():
             first_bad = int(np.argmax(bad))
-            index = tuple(int(i) for i in np.unravel_index(start + first_bad, leading))
+            where = tuple(int(i) for i in np.unravel_index(int(index[first_bad]), leading))
             corners = np.stack([x[:, first_bad], y[:, first_bad]], axis=-1).tolist()
             raise ValueError(
-                f"{name}: the quad of pair {index} is not convex: {corners}; expected the 4 corners in "
+                f"{name}: the quad of pair {where} is not convex: {corners}; expected the 4 corners in "
                 "order round the rectangle (either direction)"
             )
         longest.append(np.sqrt(squared.max(axis=0)))

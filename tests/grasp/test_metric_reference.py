@@ -1,7 +1,8 @@
 """The fast exact rectangle metric gives the same booleans as the code before issue 16.
 
-The reference is a frozen copy of ``graspsr_lib/grasp/rectangles.py`` and ``metric.py`` at commit
-2bcd763 (``tests/grasp/frozen/``). Two mixes of 200 k pairs: the benchmark's (every pair overlaps and is
+The references are frozen copies of ``graspsr_lib/grasp/rectangles.py`` and ``metric.py`` at commit
+2bcd763 (before issue 16) and at a0bc012 (before the fast overlap path, ``graspsr_lib/grasp/overlap.py``),
+in ``tests/grasp/frozen/``. Two mixes of 200 k pairs: the benchmark's (every pair overlaps and is
 within 29 degrees: ``benchmarks/bench_rectangle_metric.py``) and a harder one with angle rejects,
 disjoint pairs, identical rectangles, shared and touching edges (collinear edges, the careful path).
 """
@@ -22,7 +23,9 @@ from graspsr_lib.grasp.metric import (
 )
 from graspsr_lib.grasp.rectangles import corners_to_grasp, grasp_to_corners, jaccard
 from tests.grasp.frozen import metric_2bcd763 as reference
+from tests.grasp.frozen import metric_a0bc012 as today
 from tests.grasp.frozen.rectangles_2bcd763 import jaccard as reference_jaccard
+from tests.grasp.frozen.rectangles_a0bc012 import jaccard as today_jaccard
 
 N_PAIRS = 200_000
 
@@ -84,6 +87,8 @@ def test_benchmark_mix_same_booleans_as_before(benchmark_mix: tuple[np.ndarray, 
     old = reference.rectangle_metric(predictions, one_each)
     assert new.shape == (N_PAIRS,) and 0.9 < new.mean() < 1.0
     np.testing.assert_array_equal(new, old)
+    np.testing.assert_array_equal(new, today.rectangle_metric(predictions, one_each))
+    np.testing.assert_allclose(jaccard(predictions, truths), today_jaccard(predictions, truths), rtol=0, atol=1e-12)
     np.testing.assert_allclose(jaccard(predictions, truths), reference_jaccard(predictions, truths),
                                rtol=0, atol=1e-12)
 
@@ -109,10 +114,22 @@ def test_hard_mix_same_booleans_and_scores_as_before() -> None:
     assert rejected.mean() > 0.2, "the mix should hold many angle rejects"
     assert (reference_jaccard(a, b) == 0).mean() > 0.05, "the mix should hold disjoint or touching pairs"
     np.testing.assert_allclose(new_scores, old_scores, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(new_scores, today.best_jaccard_within_angle(a, one_each), rtol=0, atol=1e-12)
     for threshold in (0.25, 0.3, 0.35, 0.4):
-        np.testing.assert_array_equal(rectangle_metric(a, one_each, jaccard_threshold=threshold),
-                                      reference.rectangle_metric(a, one_each, jaccard_threshold=threshold))
+        ours = rectangle_metric(a, one_each, jaccard_threshold=threshold)
+        np.testing.assert_array_equal(ours, reference.rectangle_metric(a, one_each, jaccard_threshold=threshold))
+        np.testing.assert_array_equal(ours, today.rectangle_metric(a, one_each, jaccard_threshold=threshold))
     np.testing.assert_allclose(jaccard(a, b), reference_jaccard(a, b), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(jaccard(a, b), today_jaccard(a, b), rtol=0, atol=1e-12)
+
+
+def test_hard_mix_takes_both_paths() -> None:
+    """The hard mix exercises the fast overlap path and the careful path it hands pairs back to."""
+    from graspsr_lib.grasp.overlap import jaccard_settled
+
+    a, b = _hard_mix(20_000, seed=7)
+    _, settled = jaccard_settled(a, b)
+    assert 0.5 < settled.mean() < 0.999, "both paths should carry many pairs"
 
 
 def test_matrix_form_same_as_before() -> None:

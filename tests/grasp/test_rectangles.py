@@ -293,3 +293,16 @@ def test_non_finite_negative_and_out_of_order_corners_are_rejected() -> None:
     bow_tie = good[[0, 2, 1, 3]]
     with pytest.raises(ValueError, match=r"a: the quad of pair \(1,\) is not convex"):
         jaccard(np.stack([good, bow_tie]), np.stack([good, good]))
+
+
+def test_fast_wraps_give_the_values_of_wrap_angle() -> None:
+    """The metric's angle paths (``_wrap_half_turn`` inside ``opening_angle``, ``opening_angle_difference``)
+    give exactly :func:`wrap_angle`'s / :func:`angle_difference`'s values, edge angles included."""
+    from graspsr_lib.grasp.rectangles import _wrap_half_turn, angle_difference, opening_angle_difference, wrap_angle
+
+    rng = np.random.default_rng(3)
+    edges = np.array([-np.pi, np.nextafter(-np.pi, 0), -1e-300, -0.0, 0.0, 1e-300, np.nextafter(np.pi, 0), np.pi])
+    theta = np.concatenate([rng.uniform(-np.pi, np.pi, 100_000), edges, -np.logspace(-20, 0, 50)])
+    np.testing.assert_array_equal(_wrap_half_turn(theta), wrap_angle(theta))
+    a, b = wrap_angle(rng.uniform(-10, 10, 50_000)), wrap_angle(rng.uniform(-10, 10, 50_000))
+    np.testing.assert_array_equal(opening_angle_difference(a, b), angle_difference(a, b))
