@@ -6,7 +6,8 @@ MATLAB-compatible bicubic downscale x2 of a 2040x1356 RGB image (``graspsr_lib.s
 timed against ``--before`` (default ``ed8f6b5``, the commit before issue 10's work) in a temporary git
 worktree and against this working tree, in alternating rounds, one fresh subprocess per version and round.
 The record also lists which files of each kernel's import closure differ between the two versions: where
-none does, the ratio should be 1 within its spread, which checks the harness itself.
+none does, the ratio should be 1 within its spread, which checks the harness itself. The record holds this
+CPU's capabilities and fp32 GEMM limit (``roofline``, context: no network FLOPs here).
 
 Writes ``results/benchmarks/before_after_example.json``. About a minute on 2 cores.
 Run: ``.venv/bin/python benchmarks/bench_before_after.py [--before REF] [--rounds 6] [--threads 1]``.
@@ -19,6 +20,7 @@ from typing import Any
 
 from graspsr_lib import paths
 from graspsr_lib.common.fingerprint import import_closure, module_path
+from graspsr_lib.common.roofline import limit_context
 from graspsr_lib.common.speed import compare_commits, resolve_commit, write_comparison
 
 NAME = "before_after_example"
@@ -109,6 +111,10 @@ def main() -> None:
         "should straddle 1. On a loaded machine (see each case's load average) read cpu_summary (process CPU "
         "time) rather than summary (wall time)",
         "cases": cases,
+        "roofline": limit_context("fp32", threads=args.threads),
+        "roofline_note": "context only: these kernels (polygon geometry, resampling) have no network FLOPs; "
+                         "the limit (best of 5 2048^2 fp32 GEMMs on the same threads) says how fast this machine "
+                         "is, so figures from different machines can be read side by side",
     }
     print(f"wrote {write_comparison(NAME, record)}")
 

@@ -12,6 +12,12 @@ earlier commit in the contiguous format, fp32 and 32 px patches at x8. Both run 
 lower still: ``--threads 1`` measures that). Validation passes are switched off: steps only.
 Random images stand in for the photographs (speed does not depend on pixel values).
 
+Roofline (issue 16): the record holds this CPU's capabilities and the GEMM limit (best of 5 2048^2 GEMMs) in
+this tree's training precision on ``--threads`` threads, and each module's ``fraction_of_limit`` after
+(and before, against the fp32 limit): the training FLOPs of a timed run (3 forward passes' worth per step,
+forward and the two backward products, of the batch of LR patches this tree trains on, counted by
+:func:`graspsr_lib.common.roofline.count_flops`) per second over the limit.
+
 Run: ``.venv/bin/python benchmarks/bench_sr_training.py [--before 867e038] [--rounds 6] [--steps 10]``.
 """
 from __future__ import annotations
@@ -19,10 +25,14 @@ from __future__ import annotations
 import argparse
 import os
 
+import torch
+
 from graspsr_lib.common.benchmarks import write_benchmark
 from graspsr_lib.common.cpu import cpu_capabilities, default_precision
 from graspsr_lib.common.provenance import machine, package_versions
+from graspsr_lib.common.roofline import FLOP_CONVENTION, count_flops, fraction_of_limit, gemm_limit_gflops
 from graspsr_lib.common.speed import compare_commits
+from graspsr_lib.sr.training import build_module_network
 
 BEFORE = "867e038"
 """The last commit before the SR training speed work (channels-last, threads, x8 patch)."""
@@ -70,6 +80,19 @@ for _ in range(2):
 """
 
 STATEMENT = "train_module(config, pairs, workdir=Path(tempfile.mkdtemp()), progress=False)"
+TRAINING_PASSES = 3
+"""FLOPs of one training step, in forward passes: the forward and the backward's input and weight products."""
+
+
+def training_flops_per_step(setup: str) -> tuple[int, dict[str, int]]:
+    """Training FLOPs of one step of the module ``setup`` builds in this tree (:data:`TRAINING_PASSES` x the
+    forward FLOPs of a batch of LR patches ``(batch, 3, patch, patch)``), and the batch and patch used."""
+    namespace: dict = {}
+    exec(setup, namespace)  # the benchmark's own setup code, for this tree: builds ``config``
+    config = namespace["config"]
+    network = build_module_network(config).eval()
+    example = torch.zeros(config.batch_size, 3, config.patch, config.patch)
+    return TRAINING_PASSES * count_flops(network, example), {"batch": config.batch_size, "lr_patch": config.patch}
 
 
 def main() -> None:
@@ -79,9 +102,15 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=10, help="training steps per timed run")
     parser.add_argument("--threads", type=int, default=len(os.sched_getaffinity(0)))
     args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    precision = default_precision()
+    limits = {"fp32": gemm_limit_gflops("fp32", args.threads)}
+    if precision != "fp32":
+        limits[precision] = gemm_limit_gflops(precision, args.threads)
     rows = {}
     for label, (network, scale) in MODULES.items():
         setup = SETUP.format(steps=args.steps, network=network, scale=scale)
+        flops_per_step, shape = training_flops_per_step(setup)
         result = compare_commits(args.before, STATEMENT, setup=setup, rounds=args.rounds, threads=args.threads,
                                  repeats=2, warmup=0)
         summary = result["summary"]
@@ -92,6 +121,11 @@ def main() -> None:
             "steps_per_s_after": args.steps / after_s,
             "speedup_of_medians": summary["speedup_of_medians"],
             "verdict": summary["verdict"],
+            "training_gflop_per_step_after": flops_per_step / 1e9, "batch_after": shape,
+            "fraction_of_limit_after": fraction_of_limit(flops_per_step * args.steps, after_s,
+                                                         limits[precision]["limit_gflops"]),
+            "fraction_of_limit_before_note": "not given: the earlier commit trains EDSR x8 on other patches and "
+                                             "its own precision, so this tree's FLOPs do not describe its run",
             "comparison": result,
         }
         print(f"{label:>28}: {args.steps / before_s:6.2f} -> {args.steps / after_s:6.2f} steps/s "
@@ -104,6 +138,9 @@ def main() -> None:
         "precision_after": default_precision(),
         "modules": rows,
         "cpu": cpu_capabilities().as_record(),
+        "roofline": {"cpu_capabilities": cpu_capabilities().as_record(), "limits": limits,
+                     "limit_precision_after": precision, "flop_convention": FLOP_CONVENTION,
+                     "training_passes_per_step": TRAINING_PASSES},
         "machine": machine(),
         "packages": {k: v for k, v in package_versions().items() if k in ("torch", "numpy")},
     }
