@@ -13,6 +13,12 @@ The evaluation images are ones no model was trained on:
   (whole held-out objects);
 * ``real``: the Cornell reference subset, when present (the detector never saw a real image).
 
+``--heldout real`` skips the rendered held-out set (rendering about 630 views takes about 20 CPU minutes on
+an idle machine, far longer on a loaded one): then fewer than :data:`MIN_IMAGES` images are held out and the
+record says so. ``--training-images N`` adds a separate, clearly labelled numerical comparison on ``N``
+images the detector trained on (the same model and inputs in two precisions, as the bf16 benchmark does);
+it never counts towards the held-out target.
+
 Each image goes through the label-free evaluation crop; the top-1 grasp is scored by the rectangle metric at
 Jaccard 25/30/35/40%, once with the fp32 graph and once with the int8 graph, both in ONNX Runtime on
 ``--threads`` threads. Target: int8 loses at most 1 point at Jaccard 25% over all images.
@@ -23,7 +29,8 @@ emulated kernels, and the record says that the speed claim cannot be checked on 
 
 Writes ``results/benchmarks/grasp_int8_accuracy.json``.
 Run: ``.venv/bin/python benchmarks/bench_grasp_int8_accuracy.py [--profile default] [--checkpoint PATH]
-[--calibration-images 64] [--max-images N] [--threads 2] [--no-build]``.
+[--calibration-images 64] [--max-images N] [--threads 2] [--no-build] [--heldout rendered|real]
+[--training-images N]``.
 """
 from __future__ import annotations
 
@@ -123,6 +130,10 @@ def main() -> None:
     parser.add_argument("--max-images", type=int, default=None, help="at most this many images per set (quick check)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--no-build", action="store_true", help="fail instead of rendering the held-out dataset")
+    parser.add_argument("--heldout", choices=("rendered", "real"), default="rendered",
+                        help="rendered: the held-out rendered dataset and the real subset; real: the real subset only")
+    parser.add_argument("--training-images", type=int, default=0,
+                        help="also compare on this many training images (numerical check, not held out)")
     args = parser.parse_args()
     if args.threads < 1 or args.calibration_images < 1 or (args.max_images is not None and args.max_images < 1):
         parser.error("--threads, --calibration-images and --max-images must be at least 1")
@@ -140,10 +151,12 @@ def main() -> None:
     if not is_built(training_params):
         parser.error("the default rendered dataset (the detector's training images, for calibration) is not in the "
                      "cache: build it with `graspsr data build --size default`")
-    if args.no_build and not is_built(HELDOUT):
-        parser.error("the held-out rendered dataset is not in the cache (run without --no-build to render it)")
+    use_rendered = args.heldout == "rendered"
+    if use_rendered and args.no_build and not is_built(HELDOUT):
+        parser.error("the held-out rendered dataset is not in the cache (run without --no-build to render it, "
+                     "or pass --heldout real)")
     training = load_cornell(build_rendered_dataset(training_params, progress=False))
-    heldout = load_cornell(build_rendered_dataset(HELDOUT, progress=True))
+    heldout = load_cornell(build_rendered_dataset(HELDOUT, progress=True)) if use_rendered else None
 
     # Calibration: a seeded draw of the training images, through the same label-free evaluation crop.
     rng = np.random.default_rng(0)
@@ -152,8 +165,8 @@ def main() -> None:
         load_images(training, picked, depth=False, progress=False), size)]
 
     seen = training_sources(training)
-    kept = heldout_indices(heldout, seen)
-    sets = {"rendered_heldout": (heldout.root, heldout, kept)}
+    kept = heldout_indices(heldout, seen) if heldout is not None else []
+    sets = {"rendered_heldout": (heldout.root, heldout, kept)} if heldout is not None else {}
     real_root = find_cornell_root(paths.reference_dir()) if paths.reference_dir() is not None else None
     if real_root is not None:
         real = load_cornell(real_root)
@@ -170,6 +183,20 @@ def main() -> None:
         fp32_detector = OnnxDetector(fp32_path, "onnxruntime", threads=args.threads)
         int8_detector = OnnxDetector(int8_path, "onnxruntime", threads=args.threads)
         per_set, all_fp32, all_int8, all_samples, timing = {}, [], [], [], {"fp32": [], "int8": []}
+        seen_set = None
+        if args.training_images:
+            unpicked = [i for i in range(len(training)) if i not in set(picked)]
+            chosen = sorted(np.random.default_rng(1).choice(unpicked, min(args.training_images, len(unpicked)),
+                                                            replace=False))
+            samples = evaluation_samples(load_images(training, chosen, depth=False, progress=False), size)
+            fp32, fp32_s = top1(fp32_detector, samples, "rgb")
+            int8, int8_s = top1(int8_detector, samples, "rgb")
+            seen_set = {"what": "training images of the detector (not the calibration ones): a numerical "
+                                "comparison, NOT held out, not counted in the target",
+                        "root": paths.display_path(training.root), "seconds_per_image_fp32": fp32_s,
+                        "seconds_per_image_int8": int8_s, **compare(fp32, int8, samples)}
+            timing["fp32"].append((fp32_s, len(samples)))
+            timing["int8"].append((int8_s, len(samples)))
         for name, (root, dataset, indices) in sets.items():
             indices = indices if args.max_images is None else indices[:args.max_images]
             samples = evaluation_samples(load_images(dataset, indices, depth=False, progress=False), size)
@@ -183,6 +210,8 @@ def main() -> None:
             all_fp32.append(fp32), all_int8.append(int8)
             all_samples += samples
     load_after = os.getloadavg()
+    if not all_samples:
+        raise SystemExit("no held-out images: the real Cornell subset is absent and --heldout real was given")
     overall = compare(np.concatenate(all_fp32), np.concatenate(all_int8), all_samples)
     loss = -overall["by_threshold"][f"{int(round(100 * TARGET_THRESHOLD))}"]["change_points"]
     mean_s = {k: sum(s * n for s, n in v) / max(sum(n for _, n in v), 1) for k, v in timing.items()}
@@ -193,10 +222,13 @@ def main() -> None:
         "quantisation": "ONNX Runtime quantize_static, QDQ, per-channel int8 weights, uint8 activations, MinMax",
         "calibration": {"dataset": "default rendered dataset (the detector's training images)",
                         "images": len(calibration), "seed": 0},
-        "heldout_dataset": {"params": dataclasses.asdict(HELDOUT),
-                            "rule": "views of objects whose source mesh is in the training dataset removed",
-                            "views_rendered": len(heldout), "views_kept": len(kept),
-                            "training_sources": len(seen)},
+        "heldout_choice": args.heldout,
+        "heldout_dataset": ({"params": dataclasses.asdict(HELDOUT),
+                             "rule": "views of objects whose source mesh is in the training dataset removed",
+                             "views_rendered": len(heldout), "views_kept": len(kept),
+                             "training_sources": len(seen)} if heldout is not None else
+                            "not used (--heldout real): only the real Cornell subset is held out"),
+        "training_images_check": seen_set,
         "protocol": "label-free 360 evaluation crop, top-1 grasp, rectangle metric (Jaccard > t, angle < 30 deg), "
                     "images without a positive in the crop not scored; fp32 and int8 graphs both in ONNX Runtime",
         "n_images": overall["n_images"], "min_images": MIN_IMAGES, "enough_images": overall["n_images"] >= MIN_IMAGES,

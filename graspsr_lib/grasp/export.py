@@ -317,13 +317,20 @@ def quantize_detector_int8(onnx_path: Path, calibration: list[np.ndarray], out_p
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     prepared = out_path.with_name(f".{out_path.stem}.pre.onnx")
-    quant_pre_process(str(onnx_path), str(prepared))
+    try:
+        quant_pre_process(str(onnx_path), str(prepared))
+        symbolic = True
+    except Exception:  # ONNX Runtime raises a bare Exception("Incomplete symbolic shape inference") on the
+        # Darknet-19 detector graphs (their dynamic batch); ONNX's own shape inference is enough for a CNN
+        quant_pre_process(str(onnx_path), str(prepared), skip_symbolic_shape=True)
+        symbolic = False
     quantize_static(str(prepared), str(out_path), Reader(), quant_format=QuantFormat.QDQ, per_channel=True,
                     activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8)
     prepared.unlink(missing_ok=True)
     sidecar = read_sidecar(Path(onnx_path))
     sidecar["precision"] = {"int8": "ONNX Runtime quantize_static, QDQ, per-channel int8 weights, uint8 "
                                     "activations, MinMax calibration", "calibration_images": len(calibration),
+                            "symbolic_shape_inference": symbolic,
                             "allow_slow": allow_slow}
     atomic_write_text(out_path.with_suffix(".json"), json.dumps(sidecar, indent=1))
     return out_path

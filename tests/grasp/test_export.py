@@ -207,6 +207,29 @@ def test_forced_int8_writes_a_quantised_graph_close_to_fp32(tiny_export, tmp_pat
     assert np.abs(got - expected).mean() < 0.1 * np.abs(expected).mean()  # quantised, not garbage
 
 
+def test_int8_falls_back_to_onnx_shape_inference(tiny_export, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """ONNX Runtime's symbolic shape inference fails on the real Darknet-19 detector graphs ("Incomplete symbolic
+    shape inference"): the pre-processing is retried with ONNX's own shape inference and the sidecar says so."""
+    from onnxruntime.quantization import shape_inference
+
+    _, exported, _, _ = tiny_export
+    real = shape_inference.quant_pre_process
+    calls = []
+
+    def failing_symbolic(*args, **kwargs):
+        calls.append(kwargs.get("skip_symbolic_shape", False))
+        if not kwargs.get("skip_symbolic_shape", False):
+            raise Exception("Incomplete symbolic shape inference")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(shape_inference, "quant_pre_process", failing_symbolic)
+    calibration = [np.random.default_rng(1).random((3, 224, 224), dtype=np.float32)]
+    int8 = ex.quantize_detector_int8(exported.onnx, calibration, tmp_path / "q.onnx", allow_slow=True, caps=NO_VNNI)
+    assert calls == [False, True]
+    assert json.loads(int8.with_suffix(".json").read_text())["precision"]["symbolic_shape_inference"] is False
+    assert {"QuantizeLinear", "DequantizeLinear"} <= {node.op_type for node in onnx.load(str(int8)).graph.node}
+
+
 # -------------------------------------------------------------------------------- robot-trial check
 
 
