@@ -16,7 +16,9 @@ decision. A pair is *not* settled here, and is handed back for the careful path,
 
 Both margins are looser than the careful path's own tolerances (1e-12), so every pair the careful path
 would treat specially is handed back, and the settled pairs are well conditioned: the values agree with the
-careful path to rounding (about 1e-15).
+careful path to rounding (at most 5.4e-14 on the benchmark's 200 k pairs; the tests allow 1e-12), and
+the rectangle metric recomputes on the careful path any pair within rounding of a judged threshold
+(:data:`graspsr_lib.grasp.metric.BORDERLINE`), so its booleans are those of the earlier code.
 """
 from __future__ import annotations
 
