@@ -73,6 +73,7 @@ def _wrap_half_turn(theta: np.ndarray) -> np.ndarray:
     """:func:`wrap_angle` (period ``pi``) of float64 angles ``theta`` (any shape) known to lie in
     ``[-pi, pi]``, the same values (for these inputs ``np.mod`` adds ``pi`` to a negative angle and nothing
     else), without ``np.mod``'s division; a new array."""
+    theta = np.asarray(theta, dtype=np.float64)  # a 0-d array for a scalar (``out=`` needs an array)
     wrapped = theta.copy()
     np.add(theta, np.pi, out=wrapped, where=theta < 0)
     np.subtract(wrapped, np.pi, out=wrapped, where=wrapped >= np.pi)

@@ -304,5 +304,7 @@ def test_fast_wraps_give_the_values_of_wrap_angle() -> None:
     edges = np.array([-np.pi, np.nextafter(-np.pi, 0), -1e-300, -0.0, 0.0, 1e-300, np.nextafter(np.pi, 0), np.pi])
     theta = np.concatenate([rng.uniform(-np.pi, np.pi, 100_000), edges, -np.logspace(-20, 0, 50)])
     np.testing.assert_array_equal(_wrap_half_turn(theta), wrap_angle(theta))
+    for scalar in (-0.0, -1.0, 3.0, np.float64(-2.0)):
+        assert float(_wrap_half_turn(scalar)) == float(wrap_angle(scalar))
     a, b = wrap_angle(rng.uniform(-10, 10, 50_000)), wrap_angle(rng.uniform(-10, 10, 50_000))
     np.testing.assert_array_equal(opening_angle_difference(a, b), angle_difference(a, b))
