@@ -243,7 +243,7 @@ _NTIRE_TABLES = {"Table 3.3": "table_3_3", "Table 3.4": "table_3_4", "Table 3.5"
 
 #: The paired-difference evidence the SR verdicts record after the verdict word:
 #: ``"A - B: mean d = +0.200 dB, SE = 0.010 dB, n = 5 (rule: > 0.05 dB and > 2 SE)"``.
-_PAIRED = re.compile(r"(?:(?P<pair>[^;:()]+? - [^;:()]+?): )?mean d = (?P<d>[+-]?\d+(?:\.\d+)?|nan) dB, "
+_PAIRED = re.compile(r"(?:(?P<pair>[^;:]+? - [^;:]+?): )?mean d = (?P<d>[+-]?\d+(?:\.\d+)?|nan) dB, "
                      r"SE = (?P<se>\d+(?:\.\d+)?|nan) dB, n = (?P<n>\d+)(?: \(rule: [^)]*\))?")
 
 
@@ -257,6 +257,20 @@ def paired_evidence(text: str) -> tuple[str, str]:
     short = f"{match['d']} dB (SE {match['se']}, n = {match['n']})"
     rest = (text[:match.start()] + text[match.end():]).strip(" ;")
     return short, re.sub(r"\s*;\s*;\s*", "; ", rest)
+
+
+#: The reason a verdict is not testable, as the SR verdicts word it: ``"EDSR: edsr x2 module 0b7c76c4fa02 had
+#: not converged (validation PSNR 32.31 dB, +0.057 dB over the last quarter; <rule>)"``.
+_NOT_CONVERGED = re.compile(r"(?P<method>[^;:]+): (?P<net>\w+) x(?P<scale>\d+) module (?P<fp>[0-9a-f]+) had not "
+                            r"converged \(validation PSNR (?P<v>[\d.]+) dB, (?P<gain>[+-][\d.]+) dB over the last "
+                            r"quarter; (?P<rule>[^)]*(?:\([^)]*\)[^)]*)*)\)")
+
+
+def compact_reason(text: str) -> str:
+    """``text`` with each not-converged reason shortened: ``"EDSR: edsr x2 0b7c76c4 not converged
+    (+0.057 dB in the last quarter, <rule>)"``."""
+    return _NOT_CONVERGED.sub(lambda m: f"{m['method'].strip()}: {m['net']} x{m['scale']} {m['fp'][:8]} not converged "
+                              f"({m['gain']} dB in the last quarter, {m['rule']})", text)
 
 
 def compact_evidence(text: str) -> str:
@@ -288,7 +302,7 @@ def sr_claims(notebook: NotebookResults, comparisons: list[Comparison], thesis_r
             thesis_text = (f"{_fmt(thesis, 3, signed=True)} dB" if not math.isnan(thesis)
                            else _ranking_text(_NTIRE_TABLES[thesis_ref]) if thesis_ref in _NTIRE_TABLES else "-")
             ours_text = evidence or (f"{_fmt(ours, 3, signed=True)} dB" if not math.isnan(ours) else reason or "-")
-            rule = "; ".join(part for part in (*rules, reason) if part)
+            rule = "; ".join(part for part in (*rules, compact_reason(reason)) if part)
             rows.append(ClaimRow(thesis_ref, claim, thesis_text, ours_text, comparability(entry, comparisons),
                                  verdict, rule or "as recorded by the notebook"))
     return rows

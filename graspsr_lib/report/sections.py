@@ -128,7 +128,7 @@ def output_section(notebook: NotebookResults, entry: dict[str, Any], common: dic
 #: An output's protocol changes are cut after this many characters (whole in its ``.provenance.json``).
 MAX_CHANGES_LINE = 600
 #: Captions in the beyond-the-thesis table are cut after this many characters (whole in the manifest).
-MAX_CAPTION = 200
+MAX_CAPTION = 120
 
 BEYOND_NOTE = ("Outputs the thesis has no table or figure for, one row each: the heading links the CSV or PNG; "
                "the protocol of each is its notebook's (above) with what it changes in its `.provenance.json`.")

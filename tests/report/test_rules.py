@@ -89,3 +89,16 @@ def test_outputs_beyond_the_thesis_are_one_table_with_links_and_captions() -> No
     assert "EMBSR > Bicubic at x4 (Set5): holds: EMBSR - Bicubic: d = +2.000 dB (SE 0.300, n = 5)" in text
     assert NOISE not in text  # the rule is stated in ## Rules, not with each output
     assert beyond_section([]) == []
+
+
+def test_a_not_converged_reason_is_shortened_with_its_rule_kept() -> None:
+    from graspsr_lib.report.claims import compact_reason
+
+    rule = "converged = validation PSNR (RGB, held-apart images) gains less than 0.05 dB (best after 3/4)"
+    text = (f"EDSR: edsr x2 module 0b7c76c4fa02 had not converged (validation PSNR 32.31 dB, +0.057 dB over the "
+            f"last quarter; {rule})")
+    assert compact_reason(text) == f"EDSR: edsr x2 0b7c76c4 not converged (+0.057 dB in the last quarter, {rule})"
+    assert compact_reason("anything else") == "anything else"
+    evidence, rest = paired_evidence("DnCNN (aligned) - Registered input (no restoration): mean d = +1.724 dB, "
+                                     "SE = 0.244 dB, n = 5 (rule: > 0.05 dB)")
+    assert (evidence, rest) == ("+1.724 dB (SE 0.244, n = 5)", "")  # names with brackets are the pair too
