@@ -66,6 +66,7 @@ fine_tune_lr: float = 0.0001  # Adam learning rate of the re-training (thesis 1e
 precision: str = "auto"  # training precision: auto (bf16 only on a CPU with native bf16, else fp32), fp32 or bf16 [one of: auto, fp32, bf16]
 channels_last: bool = True  # train in the channels-last memory format (faster CPU convolutions)
 validate_every: int = 250  # iterations between validation PSNR measurements (learning curves) [>= 1]
+keep_best: bool = True  # each module keeps the weights of its best validation point (held-apart training-side images), not its last
 srcnn_lr: float = 0.0001  # Adam learning rate of SRCNN (higher rates kill its ReLUs under L1) [> 0]
 sequential_retraining: bool = True  # re-train EMBSR x8's later modules on the ensemble outputs of the earlier ones
 self_ensemble: bool = True  # 8-variant geometric self-ensemble per module (EMBSR) and for EDSR+
@@ -109,6 +110,7 @@ settings = ex.SRSettings(
     iterations=iterations, lr=lr, lr_step_fraction=lr_step_fraction, lr_decay=lr_decay,
     fine_tune_iterations=fine_tune_iterations, fine_tune_lr=fine_tune_lr, bf16=ex.training_bf16(precision), channels_last=channels_last,
     validation_images=n_validation_images, validate_every=validate_every, srcnn_lr=srcnn_lr, x8_patch=x8_patch,
+    keep_best=keep_best,
     threads=threads or None, seed=seed,
     sequential_retraining=sequential_retraining, self_ensemble=self_ensemble, edsr_budget=edsr_budget,
     tile=tile, overlap=overlap)
