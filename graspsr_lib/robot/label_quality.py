@@ -26,7 +26,7 @@ import pandas as pd
 import pybullet as p
 
 from graspsr_lib.grasp.cornell import load_cornell, opening_widths_px
-from graspsr_lib.robot import camera, labeller, objects, scene
+from graspsr_lib.robot import camera, dataset_objects, labeller, scene
 from graspsr_lib.robot.rendered_dataset import read_manifest, read_scenes
 
 QUALITY_SEED_TAG = 2
@@ -104,8 +104,8 @@ def _check_image(sample, record: dict, gripper, config, quality: QualityParams) 
     try:
         scene.add_table(client, size=(1.6, 1.6))
         handle = labeller.load_gripper(client, gripper)
-        obj = objects.PoolObject(**{k: tuple(v) if isinstance(v, list) else v for k, v in record["object"].items()})
-        body = objects.load_pool_object(client, obj, record["position"], record["orientation"])
+        obj = dataset_objects.object_from_record(record["object"])
+        body = dataset_objects.load_dataset_object(client, obj, record["position"], record["orientation"])
         spec = camera.spec_from_dict(record["camera"])
         frame = camera.render(client, spec)
         hmap = labeller.height_map(spec, frame, body)

@@ -18,6 +18,12 @@ Image ids start at 0100 and run on, 100 per numbered folder; an object's images 
 object per image in a random resting pose, ``images_per_object`` views per object on average (Cornell:
 about 3.7), each with its own table, floor, lighting, camera distance / tilt / roll, colours and textures.
 
+Two generators (:data:`graspsr_lib.robot.dataset_objects.GENERATORS`): ``families`` (the default: objects
+with Cornell's shape vocabulary, :mod:`graspsr_lib.robot.families`, in the Cornell scene of
+:mod:`graspsr_lib.robot.cornell_scene` with its light and Kinect colour model) and ``pool`` (the earlier
+scaled pybullet_data meshes on a random table with the camera's image noise; the oversized-object test
+uses it).
+
 Built on first use into the model cache (:mod:`graspsr_lib.common.cache`), entry
 ``paths.cache_dir()/rendered_dataset/<digest[:16]>`` of :func:`dataset_key`: the key hashes the parameters,
 the seed, the pybullet_data meshes the pool is drawn from, the numerics packages' versions and the code
@@ -37,7 +43,7 @@ import os
 import shutil
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -53,7 +59,7 @@ from graspsr_lib.common.cache import Cache, CacheKey, make_key
 from graspsr_lib.common.lifeline import ORPHAN_EXIT_STATUS, exit_with_parent
 from graspsr_lib.common.provenance import sha256_file
 from graspsr_lib.grasp.cornell import inpaint_depth
-from graspsr_lib.robot import camera, labeller, objects, scene
+from graspsr_lib.robot import camera, cornell_scene, dataset_objects, labeller, objects, scene
 
 DATASET_KIND = "rendered_dataset"
 """Cache kind of a rendered dataset."""
@@ -90,6 +96,7 @@ class RenderedDatasetParams:
             rendered set against 0% on the real subset.
         labelling, clutter_labelling: candidate budgets and label counts (single-object / clutter views).
         gripper: the labelling gripper.
+        generator: ``families`` (default) or ``pool`` (:data:`graspsr_lib.robot.dataset_objects.GENERATORS`).
     """
 
     n_objects: int = 150
@@ -107,8 +114,12 @@ class RenderedDatasetParams:
         default_factory=lambda: labeller.LabellerConfig(max_candidates=20, max_positives=3, max_negatives=2)
     )
     gripper: labeller.LabellingGripper = field(default_factory=labeller.LabellingGripper)
+    generator: str = "families"
 
     def __post_init__(self) -> None:
+        if self.generator not in dataset_objects.GENERATORS:
+            raise ValueError(f"RenderedDatasetParams.generator = {self.generator!r}; expected one of "
+                             f"{dataset_objects.GENERATORS}")
         if self.n_objects < 1:
             raise ValueError(f"RenderedDatasetParams.n_objects = {self.n_objects}; expected >= 1")
         if self.images_per_object < 1:
@@ -212,10 +223,15 @@ class _Scene:
     handle: labeller.GripperHandle
 
 
-def _build_scene(seed: list[int], rng: np.random.Generator, gripper: labeller.LabellingGripper) -> _Scene:
-    """A fresh client: table (random size, light colour, texture, position), floor, sometimes a back board,
-    and the parked labelling gripper."""
+def _build_scene(seed: list[int], rng: np.random.Generator, gripper: labeller.LabellingGripper,
+                 generator: str = "pool") -> _Scene:
+    """A fresh client: for ``families`` the Cornell scene (:func:`cornell_scene.build_cornell_scene`), for
+    ``pool`` a table (random size, light colour, texture, position), floor, sometimes a back board; and the
+    parked labelling gripper."""
     client = scene.connect(seed=int(np.random.SeedSequence(seed).generate_state(1)[0]))
+    if generator == "families":
+        built = cornell_scene.build_cornell_scene(client, rng)
+        return _Scene(client, built.plate, labeller.load_gripper(client, gripper))
     size = (float(rng.uniform(0.9, 1.3)), float(rng.uniform(0.7, 1.0)))
     centre = (float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.12, 0.12)))
     table = scene.add_table(client, size=size, centre=centre, yaw_deg=float(rng.uniform(-8, 8)), rng=rng)
@@ -252,11 +268,38 @@ def _dataset_camera(params: RenderedDatasetParams, rng: np.random.Generator, tar
     return camera.kinect_dataset_camera(**pose, target=(float(aim[0]), float(aim[1]), 0.0), image_noise=image_noise)
 
 
-def _sensor_outputs(spec: camera.CameraSpec, frame: camera.RGBD, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """RGB after a JPEG round trip (quality 80-95) and Cornell-style depth (range, holes inpainted)."""
+@dataclass(frozen=True)
+class _Look:
+    """How a view is lit and how its colour is recorded: the light, and the light colour the Kinect colour
+    model corrects (``None``: the camera's own image noise, the ``pool`` generator)."""
+
+    lighting: camera.Lighting
+    light_rgb: np.ndarray | None
+
+
+def _view_look(params: RenderedDatasetParams, rng: np.random.Generator) -> _Look:
+    if params.generator == "families":
+        return _Look(*cornell_scene.random_lighting(rng))
+    return _Look(camera.Lighting.random(rng), None)
+
+
+def _view_camera(params: RenderedDatasetParams, rng: np.random.Generator, target_xy: np.ndarray) -> camera.CameraSpec:
+    """:func:`_dataset_camera`; for ``families`` without the camera's image noise (the Kinect colour model
+    replaces it)."""
+    spec = _dataset_camera(params, rng, target_xy)
+    return replace(spec, image_noise=camera.ImageNoise.none()) if params.generator == "families" else spec
+
+
+def _sensor_outputs(spec: camera.CameraSpec, frame: camera.RGBD, rng: np.random.Generator,
+                    look: _Look | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """RGB (through the Kinect colour model when ``look`` has a light colour) after a JPEG round trip
+    (quality 80-95) and Cornell-style depth (range, holes inpainted)."""
+    colour = frame.rgb
+    if look is not None and look.light_rgb is not None:
+        colour = cornell_scene.KinectColour.random(rng).apply(frame.rgb, look.light_rgb, rng)
     quality = int(rng.integers(80, 96))
-    ok, encoded = cv2.imencode(".jpg", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
-    rgb = cv2.cvtColor(cv2.imdecode(encoded, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB) if ok else frame.rgb
+    ok, encoded = cv2.imencode(".jpg", cv2.cvtColor(colour, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
+    rgb = cv2.cvtColor(cv2.imdecode(encoded, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB) if ok else colour
     depth = inpaint_depth(camera.range_from_depth(spec, frame.depth))
     return rgb, depth
 
@@ -299,7 +342,7 @@ class ObjectViews:
 
 
 def render_object_views(
-    params: RenderedDatasetParams, obj: objects.PoolObject, n_views: int, *, render=camera.render
+    params: RenderedDatasetParams, obj: dataset_objects.DatasetObject, n_views: int, *, render=camera.render
 ) -> ObjectViews:
     """Render and label ``n_views`` views of one pool object (the per-object task of the build).
 
@@ -316,12 +359,12 @@ def render_object_views(
         rng = np.random.default_rng(seed)
         start, cpu_start = time.perf_counter(), time.process_time()
         try:
-            built = _build_scene(seed, rng, gripper)
+            built = _build_scene(seed, rng, gripper, params.generator)
         except (p.error, scene.SceneError) as error:
             raise RenderedDatasetError(f"object {obj.name} (id {obj.object_id}), seed {seed}: {error}") from error
         try:
             c = built.client
-            body = objects.load_pool_object(c, obj, (0, 0, 0.5), rng=rng)
+            body = dataset_objects.load_dataset_object(c, obj, (0, 0, 0.5), rng=rng)
             friction = float(rng.uniform(*params.object_friction))
             drop_xy = rng.uniform(-0.08, 0.08, 2)
             objects.drop_to_rest(c, body, rng, xy=drop_xy)
@@ -329,8 +372,9 @@ def render_object_views(
                 result.dropped_views.append(f"view {view}: object left the table")
                 continue
             rest = np.asarray(p.getBasePositionAndOrientation(body, physicsClientId=c)[0])
-            spec = _dataset_camera(params, rng, rest[:2])
-            frame = render(c, spec, rng, lighting=camera.Lighting.random(rng))
+            spec = _view_camera(params, rng, rest[:2])
+            look = _view_look(params, rng)
+            frame = render(c, spec, rng, lighting=look.lighting)
             hmap = labeller.height_map(spec, frame, body)
             if hmap is None:
                 result.dropped_views.append(f"view {view}: object not visible")
@@ -351,7 +395,7 @@ def render_object_views(
             if not labels.positives:
                 result.dropped_views.append(f"view {view}: no positive among {labels.candidates} candidates")
                 continue
-            rgb, depth = _sensor_outputs(spec, frame, rng)
+            rgb, depth = _sensor_outputs(spec, frame, rng, look)
             record = {
                 "object": asdict(obj),
                 **_pose_record(c, body),
@@ -380,7 +424,8 @@ CLUTTER_MAX_EXTENT_M = 0.25
 CLUTTER_ATTEMPTS = 3
 
 
-def render_clutter_view(params: RenderedDatasetParams, pool: list[objects.PoolObject], index: int) -> ObjectViews:
+def render_clutter_view(params: RenderedDatasetParams, pool: list[dataset_objects.DatasetObject],
+                        index: int) -> ObjectViews:
     """One multi-object scene: ``params.clutter_objects`` pool objects (at most :data:`CLUTTER_MAX_EXTENT_M`
     long) dropped close together, every object on the table labelled with the others as obstacles. A scene
     without any positive is drawn again with the next seed, up to :data:`CLUTTER_ATTEMPTS` times."""
@@ -398,21 +443,22 @@ def render_clutter_view(params: RenderedDatasetParams, pool: list[objects.PoolOb
     return result
 
 
-def _clutter_attempt(params: RenderedDatasetParams, pool: list[objects.PoolObject], seed: list[int]) -> _View | None:
+def _clutter_attempt(params: RenderedDatasetParams, pool: list[dataset_objects.DatasetObject],
+                     seed: list[int]) -> _View | None:
     rng = np.random.default_rng(seed)
     count = int(rng.integers(params.clutter_objects[0], params.clutter_objects[1] + 1))
     chosen = [pool[int(k)] for k in rng.choice(len(pool), size=min(count, len(pool)), replace=False)]
     names = ", ".join(o.name for o in chosen)
     start, cpu_start = time.perf_counter(), time.process_time()
     try:
-        built = _build_scene(seed, rng, params.gripper)
+        built = _build_scene(seed, rng, params.gripper, params.generator)
     except (p.error, scene.SceneError) as error:
         raise RenderedDatasetError(f"clutter scene ({names}), seed {seed}: {error}") from error
     try:
         c = built.client
         bodies = []
         for obj in chosen:
-            body = objects.load_pool_object(c, obj, (0, 0, 0.5), rng=rng)
+            body = dataset_objects.load_dataset_object(c, obj, (0, 0, 0.5), rng=rng)
             objects.drop_to_rest(c, body, rng, xy=rng.uniform(-0.16, 0.16, 2))
             bodies.append(body)
         scene.step(c, 120)
@@ -420,8 +466,9 @@ def _clutter_attempt(params: RenderedDatasetParams, pool: list[objects.PoolObjec
         if not on_table:
             return None
         centre = np.mean([p.getBasePositionAndOrientation(b, physicsClientId=c)[0][:2] for _, b in on_table], axis=0)
-        spec = _dataset_camera(params, rng, centre)
-        frame = camera.render(c, spec, rng, lighting=camera.Lighting.random(rng))
+        spec = _view_camera(params, rng, centre)
+        look = _view_look(params, rng)
+        frame = camera.render(c, spec, rng, lighting=look.lighting)
         state = p.saveState(physicsClientId=c)
         friction = float(np.mean(params.object_friction))
         positives, negatives, owners_pos, owners_neg, per_object = [], [], [], [], []
@@ -440,7 +487,7 @@ def _clutter_attempt(params: RenderedDatasetParams, pool: list[objects.PoolObjec
                                "negatives_world": _grasps_record(labels.negatives)})
         if not owners_pos:
             return None
-        rgb, depth = _sensor_outputs(spec, frame, rng)
+        rgb, depth = _sensor_outputs(spec, frame, rng, look)
         record = {"objects": per_object, "camera": camera.spec_to_dict(spec), "seed": seed,
                   "positive_objects": owners_pos, "negative_objects": owners_neg, "friction": friction}
         return _View(rgb, depth, np.concatenate(positives), np.concatenate(negatives), record,
@@ -499,12 +546,12 @@ def _worker_started(builder_pid: int) -> None:
         os._exit(ORPHAN_EXIT_STATUS)
 
 
-def _run_object_task(args: tuple[RenderedDatasetParams, objects.PoolObject, int, str]) -> None:
+def _run_object_task(args: tuple[RenderedDatasetParams, dataset_objects.DatasetObject, int, str]) -> None:
     params, obj, n_views, folder = args
     _save_task(Path(folder), render_object_views(params, obj, n_views))
 
 
-def _run_clutter_task(args: tuple[RenderedDatasetParams, list[objects.PoolObject], int, str]) -> None:
+def _run_clutter_task(args: tuple[RenderedDatasetParams, list[dataset_objects.DatasetObject], int, str]) -> None:
     params, pool, index, folder = args
     _save_task(Path(folder), render_clutter_view(params, pool, index))
 
@@ -572,7 +619,7 @@ def _build(params: RenderedDatasetParams, key: CacheKey, staged: Path, work: Pat
            progress: bool) -> None:
     """Render every task not finished in ``work`` yet, then assemble the dataset into ``staged``."""
     started = time.perf_counter()
-    pool = objects.dataset_pool(params.n_objects, params.seed)
+    pool = dataset_objects.dataset_pool(params.generator, params.n_objects, params.seed)
     tasks = work / "tasks"
     object_tasks = [(params, obj, n, str(tasks / f"object_{obj.object_id:04d}"))
                     for obj, n in zip(pool, params.views_per_object())]

@@ -20,7 +20,10 @@ TINY = rd.RenderedDatasetParams(
     clutter_objects=(2, 2),
     labelling=labeller.LabellerConfig(max_candidates=24, max_positives=4, max_negatives=2),
     clutter_labelling=labeller.LabellerConfig(max_candidates=8, max_positives=2, max_negatives=1),
+    generator="pool",
 )
+"""The earlier ``pool`` generator: its oversized disc is what the exclusion test needs (the families'
+objects are all graspable); the ``families`` default is tested in test_rendered_families.py."""
 
 
 def _giant_disc(object_id: int) -> objects.PoolObject:
@@ -190,7 +193,8 @@ def test_profiles_have_the_promised_sizes():
 @pytest.mark.parametrize(
     ("changes", "message"),
     [({"n_objects": 0}, "n_objects"), ({"images_per_object": 0.5}, "images_per_object"),
-     ({"clutter_objects": (1, 3)}, "clutter_objects"), ({"n_clutter_images": -1}, "n_clutter_images")],
+     ({"clutter_objects": (1, 3)}, "clutter_objects"), ({"n_clutter_images": -1}, "n_clutter_images"),
+     ({"generator": "blobs"}, "generator")],
 )
 def test_bad_parameters_are_named(changes, message):
     with pytest.raises(ValueError, match=message):
