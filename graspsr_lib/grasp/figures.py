@@ -71,3 +71,49 @@ def multigrasp_figure(rgb: np.ndarray, corners: np.ndarray, probability: np.ndar
                 va="center")
     ax.set_title(title, fontsize=8)
     return fig
+
+
+def spread_rectangles(corners: np.ndarray, count: int) -> np.ndarray:
+    """``count`` of the ``(N, 4, 2)`` rectangles, far apart: the first, then each time the one whose centre is
+    farthest from those chosen (deterministic); all of them when ``N <= count``."""
+    corners = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
+    if count < 1:
+        raise ValueError(f"spread_rectangles: count = {count}; expected >= 1")
+    if len(corners) <= count:
+        return corners
+    centres = corners.mean(axis=1)
+    chosen = [0]
+    while len(chosen) < count:
+        distance = np.min(np.linalg.norm(centres[:, None] - centres[chosen][None], axis=-1), axis=1)
+        chosen.append(int(np.argmax(distance)))
+    return corners[chosen]
+
+
+def labelled_examples_figure(samples: Sequence[CornellSample], titles: Sequence[str], *, rectangles: int = 3,
+                             crop_px: int = 200, ncols: int = 5, panel_width_in: float = 1.9) -> Figure:
+    """Fig 2.6 for the rendered families: one image per title, cropped to a ``crop_px`` square around its
+    positives (the object stays large enough to see), with ``rectangles`` of them (:func:`spread_rectangles`)
+    drawn thin (green openings, blue plates) so that they do not hide the object."""
+    if not samples or len(samples) != len(titles):
+        raise ValueError(f"labelled_examples_figure: {len(samples)} samples and {len(titles)} titles; expected "
+                         "the same non-zero number")
+    nrows = math.ceil(len(samples) / ncols)
+    fig, axes = new_figure(ncols * panel_width_in, nrows * (panel_width_in + 0.2), nrows=nrows, ncols=ncols,
+                           squeeze=False)
+    for ax in axes.ravel():
+        ax.set_axis_off()
+    for ax, sample, title in zip(axes.ravel(), samples, titles):
+        rgb = sample.load_rgb()
+        shown = spread_rectangles(sample.positives, rectangles) if len(sample.positives) else np.zeros((0, 4, 2))
+        centre = sample.positives.reshape(-1, 2).mean(axis=0) if len(sample.positives) else np.array([320.0, 240.0])
+        half = crop_px / 2
+        x0 = int(np.clip(round(centre[0] - half), 0, rgb.shape[1] - crop_px))
+        y0 = int(np.clip(round(centre[1] - half), 0, rgb.shape[0] - crop_px))
+        ax.imshow(rgb[y0:y0 + crop_px, x0:x0 + crop_px])
+        if len(shown):
+            draw_grasps(ax, shown - [x0, y0], color=POSITIVE_COLOR, plate_color=PLATE_COLOR, linewidth=0.6,
+                        plate_linewidth=0.9)
+        ax.set_xlim(-0.5, crop_px - 0.5)
+        ax.set_ylim(crop_px - 0.5, -0.5)
+        ax.set_title(title, fontsize=7)
+    return fig

@@ -34,7 +34,7 @@ from graspsr_lib.robot.printed_textures import object_atlas
 
 Builder = Callable[[np.random.Generator], tuple[str, list[MeshPart]]]
 NOVEL_MARGIN = 0.20
-SIZE_SCALE: tuple[float, float] = (1.0, 1.4)
+SIZE_SCALE: tuple[float, float] = (0.95, 1.3)
 """Range of the whole-object scale factor (see the module docstring)."""
 MAX_DRAWS = 50
 

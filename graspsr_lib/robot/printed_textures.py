@@ -45,12 +45,12 @@ def _rgb255(colour) -> tuple[int, int, int]:
 
 
 def material_tile(rng: np.random.Generator, colour=None, size: int = SLOT_PX) -> np.ndarray:
-    """uint8 ``(size, size, 3)``: a colour (default :func:`random_object_colour`) with a faint material
-    pattern (blotchy plastic, wood grain, brushed noise) of contrast 0-15%."""
+    """uint8 ``(size, size, 3)``: a colour (default :func:`random_object_colour`) with a material pattern
+    (blotchy plastic, wood grain, brushed noise) of contrast 0-30%."""
     colour = np.asarray(colour if colour is not None else random_object_colour(rng), dtype=np.float32)
     kind = str(rng.choice(("plain", "noise", "wood", "gravel")))
     pattern = texture_pattern(kind, rng, size)[..., None]
-    image = colour * (1.0 + float(rng.uniform(0.0, 0.15)) * pattern)
+    image = colour * (1.0 + float(rng.uniform(0.0, 0.3)) * pattern)
     return np.clip(np.rint(image * 255), 0, 255).astype(np.uint8)
 
 
@@ -88,13 +88,21 @@ def printed_face(rng: np.random.Generator, size: int = SLOT_PX, *, photo_share: 
     return image
 
 
+def muted_colour(rng: np.random.Generator) -> np.ndarray:
+    """:func:`random_object_colour` darkened by a factor 0.55-1 and moved 0-40% towards its grey: the real
+    subset's objects are darker and less saturated than that palette (object value 0.50, saturation 0.34,
+    :mod:`graspsr_lib.grasp.gap_statistics`)."""
+    colour = np.asarray(random_object_colour(rng)) * rng.uniform(0.55, 1.0)
+    return colour + rng.uniform(0.0, 0.4) * (colour.mean() - colour)
+
+
 def object_atlas(rng: np.random.Generator) -> np.ndarray:
     """uint8 ``(ATLAS_PX, ATLAS_PX, 3)``: the four slots of one object view (main, second, accent, print).
 
     The accent is metal grey, black rubber or a colour; the second material is a second colour or, half
     the time, the main one again."""
-    main = random_object_colour(rng)
-    second = main if rng.random() < 0.5 else random_object_colour(rng)
+    main = muted_colour(rng)
+    second = main if rng.random() < 0.5 else muted_colour(rng)
     accent_kind = str(rng.choice(("metal", "black", "colour")))
     accent = {"metal": np.full(3, rng.uniform(0.5, 0.8)), "black": np.full(3, rng.uniform(0.05, 0.15)),
               "colour": np.asarray(random_object_colour(rng))}[accent_kind]

@@ -43,8 +43,8 @@ def test_family_dataset_is_a_cornell_root_with_recorded_families(families_root):
         rgb, depth = sample.load_rgb(), sample.load_depth()
         assert rgb.shape == (*IMAGE_SHAPE, 3) and np.isfinite(depth).all() and 0.7 < np.median(depth) < 1.6
         assert len(sample.positives) >= 1
-        # the Cornell look: a light plate fills the middle, the carpet is darker
-        assert rgb[200:300, 200:440].mean() > 150
+        # the Cornell look: a light plate fills the middle of the frame
+        assert np.median(rgb[200:300, 200:440]) > 120
     clutter = load_cornell(rd.clutter_root(families_root))
     assert len(clutter) == 1 and len(rd.read_scenes(rd.clutter_root(families_root))[clutter[0].image_id]["objects"]) == 2
 
@@ -101,3 +101,20 @@ def test_lighting_is_drawn_within_its_ranges():
         lighting, light_rgb = cornell_scene.random_lighting(np.random.default_rng(seed))
         assert isinstance(lighting, camera.Lighting) and lighting.direction[2] > 0.6 and lighting.direction[1] < 0
         assert light_rgb[1] == pytest.approx(1.0) and 0.45 <= lighting.ambient <= 0.7
+
+
+def test_fig_2_6_shows_one_example_per_family_with_few_thin_rectangles(families_root):
+    from graspsr_lib.grasp.figures import spread_rectangles
+    from graspsr_lib.robot.rendered_figures import family_examples_figure, one_image_per_family
+
+    chosen = one_image_per_family(families_root)
+    assert [f for f, _ in chosen] == [f for f in families.FAMILIES if f in {o.family for o in families.family_pool(3, 0)}]
+    fig = family_examples_figure(families_root, rectangles=2)
+    titled = [ax for ax in fig.axes if ax.get_title()]
+    assert len(titled) == len(chosen)
+    for ax in titled:
+        lines = [c for c in ax.collections]
+        assert len(lines) == 2 and all(len(c.get_segments()) <= 4 for c in lines)
+        assert max(c.get_linewidth()[0] for c in lines) < 1.0
+    corners = np.stack([np.array([[x, 0], [x + 1, 0], [x + 1, 1], [x, 1]], float) for x in (0, 1, 50, 100)])
+    np.testing.assert_array_equal(spread_rectangles(corners, 2)[:, 0, 0], [0, 100])
