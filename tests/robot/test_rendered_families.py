@@ -46,7 +46,8 @@ def test_family_dataset_is_a_cornell_root_with_recorded_families(families_root):
         # the Cornell look: a light plate fills the middle of the frame
         assert np.median(rgb[200:300, 200:440]) > 120
     clutter = load_cornell(rd.clutter_root(families_root))
-    assert len(clutter) == 1 and len(rd.read_scenes(rd.clutter_root(families_root))[clutter[0].image_id]["objects"]) == 2
+    # the scene records the objects that stayed on the plate (of the 2 dropped)
+    assert len(clutter) == 1 and 1 <= len(rd.read_scenes(rd.clutter_root(families_root))[clutter[0].image_id]["objects"]) <= 2
 
 
 def test_family_labels_pass_the_label_quality_bars(families_root):
@@ -68,8 +69,8 @@ def test_cornell_scene_has_plate_under_the_origin_and_board_behind(tmp_path, mon
         low, high = p.getAABB(built.plate, physicsClientId=client)
         assert low[0] < -0.3 and high[0] > 0.3 and low[1] < -0.3 and high[1] > 0.2
         assert high[2] == pytest.approx(0.0, abs=0.003)
-        board_low, board_high = p.getAABB(built.board, physicsClientId=client)
-        assert board_low[1] >= high[1] - 0.05 and board_high[2] > 0.2
+        board = p.getBasePositionAndOrientation(built.board, physicsClientId=client)[0]
+        assert board[1] >= high[1] - 0.05 and board[2] > 0.1
         floor_high = p.getAABB(built.floor, physicsClientId=client)[1][2]
         assert -0.11 < floor_high < -0.02
         assert 1 <= len(built.boxes) <= 3
@@ -82,18 +83,19 @@ def test_colour_temperature_and_the_kinect_colour_model():
     assert warm[0] > 1.3 and warm[2] < 0.7 and np.allclose(daylight, 1.0, atol=0.06)
     with pytest.raises(ValueError, match="kelvin"):
         cornell_scene.colour_of_temperature(500)
-    grey = np.full((48, 64, 3), 150, np.uint8)
+    # a grey surface rendered under the warm light
+    lit = np.broadcast_to(np.rint(150 * warm).astype(np.uint8), (48, 64, 3)).copy()
     model = cornell_scene.KinectColour(white_balance=1.0, cast=(1.1, 1.0, 0.97), read_noise=2.0, shot_noise=0.0,
-                                       chroma_noise=0.0)
-    out = model.apply(grey, warm, np.random.default_rng(0))
+                                       chroma_noise=0.0, blur_sigma_px=0.0)
+    out = model.apply(lit, warm, np.random.default_rng(0))
     means = out.reshape(-1, 3).mean(axis=0)
     # full white balance removes the light's cast; the camera's own cast stays
-    assert means[0] > means[1] > means[2] and means[1] == pytest.approx(150, abs=1)
+    np.testing.assert_allclose(means, [165, 150, 145.5], atol=1.5)
     assert out.std(axis=(0, 1))[1] == pytest.approx(2.0, rel=0.25)
-    half = cornell_scene.KinectColour(white_balance=0.0, cast=(1, 1, 1), read_noise=0, shot_noise=0, chroma_noise=0)
-    tinted = half.apply(grey, warm, np.random.default_rng(0)).reshape(-1, 3).mean(axis=0)
-    assert tinted[0] == pytest.approx(150, abs=1)  # no correction: the light colour was already in the render
-    np.testing.assert_array_equal(out, model.apply(grey, warm, np.random.default_rng(0)))
+    none = cornell_scene.KinectColour(white_balance=0.0, cast=(1, 1, 1), read_noise=0, shot_noise=0, chroma_noise=0)
+    np.testing.assert_allclose(none.apply(lit, warm, np.random.default_rng(0)).reshape(-1, 3).mean(axis=0),
+                               lit[0, 0], atol=1)  # no correction: the light's colour stays
+    np.testing.assert_array_equal(out, model.apply(lit, warm, np.random.default_rng(0)))
 
 
 def test_lighting_is_drawn_within_its_ranges():
