@@ -172,8 +172,8 @@ class KinectColour:
     def random(cls, rng: np.random.Generator) -> KinectColour:
         """Settings drawn around the real subset's look (warm cast, slight blur, visible noise)."""
         return cls(white_balance=float(rng.uniform(0.4, 0.95)),
-                   cast=tuple(float(c) for c in (rng.uniform(1.04, 1.12), 1.0, rng.uniform(0.96, 1.02))),
-                   exposure=float(rng.uniform(0.8, 1.02)), gamma=float(rng.uniform(0.9, 1.15)),
+                   cast=tuple(float(c) for c in (rng.uniform(1.02, 1.09), 1.0, rng.uniform(0.98, 1.04))),
+                   exposure=float(rng.uniform(0.9, 1.04)), gamma=float(rng.uniform(0.92, 1.08)),
                    blur_sigma_px=float(rng.uniform(0.5, 1.2)), read_noise=float(rng.uniform(1.0, 3.0)),
                    shot_noise=float(rng.uniform(1.5, 4.0)), chroma_noise=float(rng.uniform(0.5, 2.5)))
 
