@@ -2,8 +2,10 @@
 
 Builds (or finds in the cache) a small rendered dataset with the default generator and labelling (``--objects``
 objects, every family present, one view each, ``--clutter`` clutter scenes), re-executes every label under
-perturbation (:func:`graspsr_lib.robot.label_quality.label_quality`, seeds never used in labelling), puts the
-opening widths beside the real subset's (percentiles and the Wasserstein-1 distance in pixels), and estimates
+perturbation (:func:`graspsr_lib.robot.label_quality.label_quality`, seeds never used in labelling; the hold
+rates with Wilson 95% intervals), puts the positives' opening widths beside the real subset's (quartiles and
+the Wasserstein-1 distance in pixels) on its tuning half (where the labelling was chosen), its report half
+and all 49 images (:mod:`graspsr_lib.grasp.real_halves`), and estimates
 the default dataset's build time on 2 cores from the CPU seconds per image measured here:
 ``(555 * cpu_per_image + 30 * cpu_per_clutter_image) / 2``. CPU seconds, not wall seconds, because the
 machine is shared (the load averages are recorded).
@@ -23,6 +25,8 @@ from scipy.stats import wasserstein_distance
 
 from graspsr_lib import paths
 from graspsr_lib.common.benchmarks import write_benchmark
+from graspsr_lib.grasp import real_halves
+from graspsr_lib.grasp.cornell import load_cornell, opening_widths_px
 from graspsr_lib.robot import label_quality, rendered_dataset
 
 BUDGET_S = 1200.0
@@ -51,9 +55,17 @@ def main() -> None:
         roots["cornell (shared subset)"] = real
     widths = label_quality.opening_width_table(roots)
     distance = None
+    ours = label_quality.opening_widths(root)["positives"]
+    by_half = {"rendered (families)": real_halves.width_quartiles(ours)}
     if len(roots) == 2:
-        ours, theirs = (label_quality.opening_widths(r)["positives"] for r in roots.values())
-        distance = float(wasserstein_distance(ours, theirs))
+        dataset = load_cornell(real)
+        for half in ("tuning", "report", "all"):
+            ids = set(real_halves.half_image_ids(dataset, half))
+            theirs = np.concatenate([opening_widths_px(s.positives) for s in dataset if s.image_id in ids and len(s.positives)])
+            by_half[f"cornell {half}"] = {**real_halves.width_quartiles(theirs),
+                                          "wasserstein_px_to_rendered": float(wasserstein_distance(ours, theirs))}
+        distance = by_half["cornell all"]["wasserstein_px_to_rendered"]
+    checks = quality["hold_intervals"]
     images = sum(default.views_per_object())
     estimate = (images * build["cpu_seconds_per_image"]
                 + default.n_clutter_images * np.nan_to_num(build["cpu_seconds_per_clutter_image"])) / 2
@@ -65,7 +77,9 @@ def main() -> None:
         "this_call_wall_s": wall,
         "build": build,
         "label_quality": quality,
+        "hold_rates_wilson": checks,
         "opening_width_px": widths.to_dict(orient="records"),
+        "positive_opening_width_px_by_real_half": by_half,
         "opening_width_wasserstein_px": distance,
         "default_estimate": {
             "images": images, "clutter_images": default.n_clutter_images,
@@ -79,6 +93,7 @@ def main() -> None:
     print(out)
     print({k: quality[k] for k in ("images", "positive_hold_rate", "negative_hold_rate", "positives_per_image", "passes")})
     print(widths.round(1).to_string())
+    print({k: {q: round(v, 1) for q, v in d.items()} for k, d in by_half.items()}, checks)
     print(record["default_estimate"], "opening-width W1 (px):", distance)
 
 

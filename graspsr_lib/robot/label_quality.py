@@ -26,6 +26,7 @@ import pandas as pd
 import pybullet as p
 
 from graspsr_lib.grasp.cornell import load_cornell, opening_widths_px
+from graspsr_lib.grasp.real_halves import proportion_record
 from graspsr_lib.robot import camera, dataset_objects, labeller, scene
 from graspsr_lib.robot.rendered_dataset import read_manifest, read_scenes
 
@@ -142,7 +143,8 @@ def label_quality(
     Keys: ``images``, ``positives``, ``negatives``, ``positive_hold_rate``, ``negative_hold_rate``,
     ``negatives_crossing_mask``, ``positives_per_image``, ``negatives_per_image``, ``check_seconds_per_image``,
     ``build_seconds_per_image_one_core`` (from the manifest), ``bars``, ``passes`` (bar name -> bool),
-    ``quality`` (the perturbation), ``reasons`` (outcome counts per kind).
+    ``quality`` (the perturbation), ``reasons`` (outcome counts per kind), ``hold_intervals`` (per kind the
+    re-executions held out of those run, with the Wilson 95% interval, :func:`real_halves.proportion_record`).
     """
     quality = quality or QualityParams()
     rows = reexecute_labels(root, quality=quality, image_ids=image_ids)
@@ -166,6 +168,8 @@ def label_quality(
                     "seed_tag": QUALITY_SEED_TAG},
         "reasons": {kind: rows[rows.kind == kind].reason.value_counts().to_dict() for kind in ("positive", "negative")},
         "bars": dict(BARS),
+        "hold_intervals": {kind: proportion_record(int(part.success.sum()), len(part))
+                           for kind, part in (("positive", pos), ("negative", neg))},
     }
     figures["passes"] = {
         "positive_hold_rate_min": figures["positive_hold_rate"] >= BARS["positive_hold_rate_min"],

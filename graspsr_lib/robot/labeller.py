@@ -142,7 +142,13 @@ class GraspOutcome:
 @dataclass(frozen=True)
 class LabellerConfig:
     """How many candidates to try and labels to keep per object view, and the perturbation used to
-    confirm them (labelling seeds; the quality check uses other seeds)."""
+    confirm them (labelling seeds; the quality check uses other seeds).
+
+    ``clearance_m``: range of the margin (per side, metres) an ``aligned`` or ``random`` candidate opens
+    beyond the object's jaw-line extent. ``centre_draws``: footprint centres an ``aligned`` candidate draws;
+    it keeps the one whose least extent is smallest (1 = any centre alike; more favours the thin parts an
+    annotator grasps: handles, necks, rims; draws of 1 reproduce the earlier random stream exactly).
+    """
 
     max_candidates: int = 30
     max_positives: int = 5
@@ -150,6 +156,7 @@ class LabellerConfig:
     narrow_share: float = 0.2
     aligned_share: float = 0.6
     clearance_m: tuple[float, float] = (0.008, 0.024)
+    centre_draws: int = 1
     confirm_positive: int = 2
     confirm_negative: int = 2
     position_error_m: float = 0.0015
@@ -159,6 +166,13 @@ class LabellerConfig:
     hold_s: float = 0.3
     min_separation_m: float = 0.012
     min_angle_separation_deg: float = 25.0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.centre_draws, bool) or not isinstance(self.centre_draws, int) or self.centre_draws < 1:
+            raise ValueError(f"LabellerConfig.centre_draws = {self.centre_draws!r}; expected an integer >= 1")
+        low, high = self.clearance_m
+        if not 0 <= low <= high:
+            raise ValueError(f"LabellerConfig.clearance_m = {self.clearance_m}; expected 0 <= low <= high (metres)")
 
 
 @dataclass
@@ -288,14 +302,21 @@ def sample_candidate(
     rows, cols = np.nonzero(hmap.footprint)
     if not len(rows):
         return None
-    k = int(rng.integers(len(rows)))
-    centre = np.array(hmap.origin) + hmap.resolution * (np.array([cols[k], rows[k]], float) + rng.uniform(-0.5, 0.5, 2))
-    if mode == "aligned":
-        yaws = np.arange(18) * math.pi / 18 + rng.uniform(0, math.pi / 18)
-    else:
-        yaws = np.array([rng.uniform(0, math.pi)])
-    s_min, s_max, top = jaw_extents(hmap, centre, yaws, gripper.pad_width_m, gripper.max_opening_m)
-    best = int(np.argmin(np.where(s_max > s_min, s_max - s_min, np.inf))) if mode == "aligned" else 0
+    draws = config.centre_draws if mode == "aligned" else 1
+    chosen: tuple | None = None  # (width, centre, yaws, s_min, s_max, top, best) of the narrowest draw
+    for _ in range(draws):
+        k = int(rng.integers(len(rows)))
+        centre = np.array(hmap.origin) + hmap.resolution * (np.array([cols[k], rows[k]], float) + rng.uniform(-0.5, 0.5, 2))
+        if mode == "aligned":
+            yaws = np.arange(18) * math.pi / 18 + rng.uniform(0, math.pi / 18)
+        else:
+            yaws = np.array([rng.uniform(0, math.pi)])
+        s_min, s_max, top = jaw_extents(hmap, centre, yaws, gripper.pad_width_m, gripper.max_opening_m)
+        widths = np.where(s_max > s_min, s_max - s_min, np.inf)
+        best = int(np.argmin(widths)) if mode == "aligned" else 0
+        if chosen is None or widths[best] < chosen[0]:
+            chosen = (float(widths[best]), centre, yaws, s_min, s_max, top, best)
+    _, centre, yaws, s_min, s_max, top, best = chosen
     if s_max[best] <= s_min[best]:
         return None
     yaw, width = float(yaws[best]), float(s_max[best] - s_min[best])

@@ -75,10 +75,12 @@ MANIFEST_FILE = "manifest.json"
 FIRST_IMAGE_ID = 100
 BACKGROUND_NAME = "pcdb_0000"
 
-FAMILY_CLEARANCE_M = (0.006, 0.016)
-"""Jaw clearance range of the default labelling (the labeller's own default is 8-24 mm): the family objects
-are bulkier than the earlier pool's, and with the wider clearance their openings ran 50% above the real
-subset's (median 60 px against 40 px)."""
+FAMILY_CLEARANCE_M = (0.004, 0.012)
+FAMILY_CENTRE_DRAWS = 3
+"""Default labelling (the labeller's own: 8-24 mm, 1 draw): clearance per side and the aligned candidates'
+centre draws (the narrowest of 3: handles, necks, thin parts, as Cornell's annotators grasp). Chosen on the
+tuning half of the real subset (:mod:`graspsr_lib.grasp.real_halves`, positives' openings 22 / 46 / 54 px
+at the quartiles): 6-16 mm and 1 draw gave 32 / 55 / 73 px (docs/rendered_data.md)."""
 
 
 @dataclass(frozen=True)
@@ -114,8 +116,8 @@ class RenderedDatasetParams:
     object_friction: tuple[float, float] = (0.7, 1.0)
     object_image_offset_px: tuple[float, float] = (-55.0, 35.0)
     labelling: labeller.LabellerConfig = field(
-        default_factory=lambda: labeller.LabellerConfig(clearance_m=FAMILY_CLEARANCE_M)
-    )
+        default_factory=lambda: labeller.LabellerConfig(clearance_m=FAMILY_CLEARANCE_M,
+                                                        centre_draws=FAMILY_CENTRE_DRAWS))
     clutter_labelling: labeller.LabellerConfig = field(
         default_factory=lambda: labeller.LabellerConfig(max_candidates=20, max_positives=3, max_negatives=2)
     )
