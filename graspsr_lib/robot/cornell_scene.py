@@ -145,6 +145,16 @@ def random_lighting(rng: np.random.Generator) -> tuple[camera.Lighting, np.ndarr
     return lighting, effective / effective[1]
 
 
+def fixed_lighting() -> tuple[camera.Lighting, np.ndarray]:
+    """The light of the ``lighting`` ablation: the middle of :func:`random_lighting`'s ranges (30 deg from
+    the zenith at azimuth -90 deg, ambient 0.575, diffuse 0.375, shadows on) in white light."""
+    zenith = math.radians(30.0)
+    direction = (0.0, -math.sin(zenith), math.cos(zenith))
+    lighting = camera.Lighting(direction=direction, colour=(1.0, 1.0, 1.0), ambient=0.575, diffuse=0.375,
+                               specular=0.06, shadow=True)
+    return lighting, np.ones(3)
+
+
 @dataclass(frozen=True)
 class KinectColour:
     """The Kinect v1 colour camera after the renderer: applied by :meth:`apply` to a uint8 RGB frame.

@@ -59,6 +59,7 @@ from graspsr_lib.common.lifeline import ORPHAN_EXIT_STATUS, exit_with_parent
 from graspsr_lib.common.provenance import sha256_file
 from graspsr_lib.robot import dataset_objects, labeller, objects
 from graspsr_lib.robot.rendered_views import (  # the per-task work of the build, re-exported here
+    ABLATIONS,
     CLUTTER_OBJECT_ID_BASE,
     LABELLER_SEED_TAG,
     ObjectViews,
@@ -103,6 +104,8 @@ class RenderedDatasetParams:
         labelling, clutter_labelling: candidate budgets and label counts (single-object / clutter views).
         gripper: the labelling gripper.
         generator: ``families`` (default) or ``pool`` (:data:`graspsr_lib.robot.dataset_objects.GENERATORS`).
+        ablate: parts of the ``families`` renderer switched off (:data:`rendered_views.ABLATIONS`; the
+            ablation benchmark's arms), none by default.
     """
 
     n_objects: int = 150
@@ -123,8 +126,13 @@ class RenderedDatasetParams:
     )
     gripper: labeller.LabellingGripper = field(default_factory=labeller.LabellingGripper)
     generator: str = "families"
+    ablate: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        unknown = [a for a in self.ablate if a not in ABLATIONS]
+        if unknown or (self.ablate and self.generator != "families"):
+            raise ValueError(f"RenderedDatasetParams.ablate = {self.ablate!r}; expected parts of {ABLATIONS} "
+                             f"with the 'families' generator (generator = {self.generator!r})")
         if self.generator not in dataset_objects.GENERATORS:
             raise ValueError(f"RenderedDatasetParams.generator = {self.generator!r}; expected one of "
                              f"{dataset_objects.GENERATORS}")
@@ -342,7 +350,8 @@ def _build(params: RenderedDatasetParams, key: CacheKey, staged: Path, work: Pat
            progress: bool) -> None:
     """Render every task not finished in ``work`` yet, then assemble the dataset into ``staged``."""
     started = time.perf_counter()
-    pool = dataset_objects.dataset_pool(params.generator, params.n_objects, params.seed)
+    objects_of = "pool" if "families" in params.ablate else params.generator
+    pool = dataset_objects.dataset_pool(objects_of, params.n_objects, params.seed)
     tasks = work / "tasks"
     object_tasks = [(params, obj, n, str(tasks / f"object_{obj.object_id:04d}"))
                     for obj, n in zip(pool, params.views_per_object())]

@@ -14,11 +14,18 @@ import numpy as np
 import pybullet as p
 
 from graspsr_lib.grasp.cornell import inpaint_depth
-from graspsr_lib.robot import camera, cornell_scene, dataset_objects, labeller, objects, scene
+from graspsr_lib.robot import camera, cornell_scene, dataset_objects, families, labeller, objects, scene
 
 if TYPE_CHECKING:
     from graspsr_lib.robot.rendered_dataset import RenderedDatasetParams
 
+ABLATIONS: tuple[str, ...] = ("textures", "lighting", "colour_model", "families")
+"""Parts of the ``families`` renderer an ablation arm switches off (:attr:`RenderedDatasetParams.ablate`):
+``textures``: each object one flat muted colour instead of printed atlases; ``lighting``: one fixed light
+(:func:`cornell_scene.fixed_lighting`) instead of random direction, intensity and colour temperature;
+``colour_model``: the rendered frame without the Kinect colour model (no white balance, cast, exposure, tone
+curve, blur or noise; JPEG stays); ``families``: the earlier pool's scaled meshes instead of the object
+families, in the same Cornell scene and look."""
 CLUTTER_OBJECT_ID_BASE = 10000
 LABELLER_SEED_TAG = 1
 """Seed streams: ``[seed, 1, task, view]`` label; the quality check uses ``[seed, 2, ...]`` (never 1)."""
@@ -90,9 +97,24 @@ class _Look:
 
 
 def _view_look(params: RenderedDatasetParams, rng: np.random.Generator) -> _Look:
-    if params.generator == "families":
-        return _Look(*cornell_scene.random_lighting(rng))
-    return _Look(camera.Lighting.random(rng), None)
+    if params.generator != "families":
+        return _Look(camera.Lighting.random(rng), None)
+    lighting, light_rgb = cornell_scene.random_lighting(rng)
+    if "lighting" in params.ablate:
+        lighting, light_rgb = cornell_scene.fixed_lighting()
+    return _Look(lighting, None if "colour_model" in params.ablate else light_rgb)
+
+
+def load_view_object(params: RenderedDatasetParams, client: int, obj: dataset_objects.DatasetObject,
+                     rng: np.random.Generator) -> int:
+    """Create ``obj`` at 0.5 m with random surfaces (the body id); under the ``textures`` ablation an object
+    of the families gets one flat muted colour instead of its printed atlas."""
+    if "textures" not in params.ablate or not isinstance(obj, families.FamilyObject):
+        return dataset_objects.load_dataset_object(client, obj, (0, 0, 0.5), rng=rng)
+    body = families.load_family_object(client, obj, (0, 0, 0.5), rng=None)
+    colour = np.clip(rng.uniform(0.15, 0.85, 3) * rng.uniform(0.6, 1.0), 0.0, 1.0)
+    p.changeVisualShape(body, -1, rgbaColor=[*colour.tolist(), 1.0], physicsClientId=client)
+    return body
 
 
 def _view_camera(params: RenderedDatasetParams, rng: np.random.Generator, target_xy: np.ndarray) -> camera.CameraSpec:
@@ -176,7 +198,7 @@ def render_object_views(
             raise RenderedDatasetError(f"object {obj.name} (id {obj.object_id}), seed {seed}: {error}") from error
         try:
             c = built.client
-            body = dataset_objects.load_dataset_object(c, obj, (0, 0, 0.5), rng=rng)
+            body = load_view_object(params, c, obj, rng)
             friction = float(rng.uniform(*params.object_friction))
             drop_xy = rng.uniform(-0.08, 0.08, 2)
             objects.drop_to_rest(c, body, rng, xy=drop_xy)
@@ -270,7 +292,7 @@ def _clutter_attempt(params: RenderedDatasetParams, pool: list[dataset_objects.D
         c = built.client
         bodies = []
         for obj in chosen:
-            body = dataset_objects.load_dataset_object(c, obj, (0, 0, 0.5), rng=rng)
+            body = load_view_object(params, c, obj, rng)
             objects.drop_to_rest(c, body, rng, xy=rng.uniform(-0.16, 0.16, 2))
             bodies.append(body)
         scene.step(c, 120)
