@@ -79,9 +79,8 @@ BACKGROUND_NAME = "pcdb_0000"
 FAMILY_CLEARANCE_M = (0.004, 0.012)
 FAMILY_CENTRE_DRAWS = 3
 """Default labelling (the labeller's own: 8-24 mm, 1 draw): clearance per side and the aligned candidates'
-centre draws (the narrowest of 3: handles, necks, thin parts, as Cornell's annotators grasp). Chosen on the
-tuning half of the real subset (:mod:`graspsr_lib.grasp.real_halves`, positives' openings 22 / 46 / 54 px
-at the quartiles): 6-16 mm and 1 draw gave 32 / 55 / 73 px (docs/rendered_data.md)."""
+centre draws (the narrowest of 3: handles, necks, thin parts, as Cornell's annotators grasp); chosen on
+the tuning half of the real subset's opening widths (docs/rendered_data.md)."""
 
 
 @dataclass(frozen=True)
@@ -95,12 +94,10 @@ class RenderedDatasetParams:
         seed: the root of every random stream.
         camera_distance_m, camera_tilt_deg, camera_roll_deg: ranges of the dataset camera (uniform).
         table_friction, object_friction: ranges of lateral friction.
-        object_image_offset_px: where the object's centre sits in the image relative to the image centre,
-            ``(du, dv)`` pixels (u right, v down), before the aim jitter: Cornell's objects are not centred
-            in the frame; on the reference subset (images 0100-0148) the mean centre of the positive
-            rectangles is (-55, +35) px from the image centre (standard deviation 18 and 25 px, which the aim
-            jitter of +-6 cm / +-5 cm reproduces). Without it, the image-centre baseline scores 33% on the
-            rendered set against 0% on the real subset.
+        object_image_offset_px: the object's centre from the image centre, ``(du, dv)`` pixels (u right,
+            v down), before the aim jitter: on the reference subset the positives' mean centre is at
+            (-55, +35) px (sd 18 and 25 px, as the aim jitter of +-6 / +-5 cm gives); centred objects let
+            the image-centre baseline score 33% on the rendered set against 0% on the real subset.
         labelling, clutter_labelling: candidate budgets and label counts (single-object / clutter views).
         gripper: the labelling gripper.
         generator: ``families`` (default) or ``pool`` (:data:`graspsr_lib.robot.dataset_objects.GENERATORS`).
