@@ -19,7 +19,8 @@
 # * **Fig 2.6**: Cornell-format images with their positive (green) and negative (red) grasp rectangles,
 #   plates in blue. Drawn from the Cornell-format *source*: the real Cornell dataset under `data/` when
 #   present, else the embedded dataset rendered by the PyBullet scene (built on first use, cached by a hash
-#   of its parameters). The reference subset in `../shared/data` is never drawn.
+#   of its parameters): then one labelled example per object family, with a few thin positives so that
+#   the object stays visible. The reference subset in `../shared/data` is never drawn.
 # * **Rectangle sizes**: the opening widths of the source beside the real reference subset's.
 # * **Fig 1.3 style**: high-resolution photographs beside their MATLAB-bicubic x8 and x4 inputs, from the
 #   embedded photographs (or DIV2K when present).
@@ -49,6 +50,7 @@ from graspsr_lib.grasp.sources import cornell_source, dataset_files, statistics_
 from graspsr_lib.report.run import open_run
 from graspsr_lib.robot.label_quality import opening_width_table
 from graspsr_lib.robot.rendered_dataset import RenderedDatasetParams, build_rendered_dataset
+from graspsr_lib.robot.rendered_figures import family_examples_figure
 from graspsr_lib.sr.figures import lr_inputs_figure
 from graspsr_lib.sr.sources import (photo_source, photo_statistics_row, reference_sr_sets,
                                     reference_statistics_row)
@@ -75,13 +77,19 @@ if source.root is not None:
     cornell = load_cornell(source.root)
     run.record_source("cornell", role="source", kind=source.kind, root=source.root, files=dataset_files(cornell))
     rows.append(statistics_row(cornell, f"Cornell-format source: {source.name}", "source", source.kind))
-    shown = [cornell[int(i)] for i in sorted(rng.choice(len(cornell), min(n_grasp_panels, len(cornell)),
-                                                        replace=False))]
-    run.write_figure(cornell_examples_figure(shown), "fig_2_6_cornell_examples", thesis_ref="Fig 2.6",
-                     sources=["cornell"],
-                     caption=f"Images of the Cornell-format source ({source.kind}: {source.name}) with "
-                             "positive (green) and negative (red) rectangles; plate edges in blue.",
-                     protocol={"corner_semantics": "p0->p1 is the gripper opening"})
+    if source.kind == "embedded" and rendered_params.generator == "families":
+        # one labelled example per object family, a few thin positives each (the object stays visible)
+        figure = family_examples_figure(source.root, rectangles=3)
+        caption = (f"One image per object family of the rendered Cornell-format source ({source.name}), "
+                   "cropped around its positives, with 3 of them drawn thin (openings green, plates blue).")
+    else:
+        shown = [cornell[int(i)] for i in sorted(rng.choice(len(cornell), min(n_grasp_panels, len(cornell)),
+                                                            replace=False))]
+        figure = cornell_examples_figure(shown)
+        caption = (f"Images of the Cornell-format source ({source.kind}: {source.name}) with "
+                   "positive (green) and negative (red) rectangles; plate edges in blue.")
+    run.write_figure(figure, "fig_2_6_cornell_examples", thesis_ref="Fig 2.6", sources=["cornell"],
+                     caption=caption, protocol={"corner_semantics": "p0->p1 is the gripper opening"})
 else:
     run.record_source("cornell", role="source", kind="absent", root=None, note=source.description)
     rows.append({"dataset": "Cornell-format source", "role": "source", "kind": "absent",
