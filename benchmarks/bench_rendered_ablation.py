@@ -16,9 +16,10 @@ table as "which parts matter a lot", not as a ranking.
 
 Settings (``--setting``):
 
-* ``small``: 14 objects x 1 view per arm, no clutter, 03's ``smoke`` training (1 epoch, width 0.125): runs
-  on a loaded 2-core machine in about half an hour; its scores measure the pipeline, not the question
-  (a detector trained one epoch on 14 images scores near the trivial level whatever the data).
+* ``small``: 7 objects x 1 view per arm, no clutter, 03's ``smoke`` training (1 epoch, width 0.125): a few
+  CPU minutes in all; its scores measure the pipeline, not the question (a detector trained one epoch on
+  6 images scores near the trivial level whatever the data). Run it with ``--workers 1`` on a loaded
+  machine (no worker start-up per arm).
 * ``full``: 75 objects x 3.7 views per arm (half the default dataset), no clutter, 03's ``default``
   transfer training (5 epochs, Darknet-19 width 0.25): about 5 x (10 min render + 15-30 min training) on
   2 cores, or much less on a GPU machine.
@@ -50,7 +51,7 @@ from graspsr_lib.robot.rendered_views import ABLATIONS
 from graspsr_lib.runner.profiles import notebook_parameters
 
 SETTINGS = {
-    "small": {"dataset": {"n_objects": 14, "images_per_object": 1.0, "n_clutter_images": 0}, "profile": "smoke"},
+    "small": {"dataset": {"n_objects": 7, "images_per_object": 1.0, "n_clutter_images": 0}, "profile": "smoke"},
     "full": {"dataset": {"n_objects": 75, "images_per_object": 3.7, "n_clutter_images": 0}, "profile": "default"},
 }
 """The two settings of the module docstring: dataset size per arm and the profile of 03's training."""
