@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from pathlib import Path
 from dataclasses import asdict, replace
 
 import numpy as np
@@ -38,15 +39,22 @@ def main() -> None:
     parser.add_argument("--objects", type=int, default=28)
     parser.add_argument("--clutter", type=int, default=2)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--root", help="measure this built root instead of building (its manifest gives the times)")
+    parser.add_argument("--clutter-cpu-seconds", type=float,
+                        help="CPU seconds per clutter image for the estimate when the root has no clutter scene "
+                             "(recorded as taken from an earlier measurement)")
     args = parser.parse_args()
 
     default = rendered_dataset.RenderedDatasetParams.default()
     params = replace(default, n_objects=args.objects, images_per_object=1.0, n_clutter_images=args.clutter)
     load_before = os.getloadavg()
     started = time.perf_counter()
-    root = rendered_dataset.build_rendered_dataset(params, workers=args.workers)
-    wall = time.perf_counter() - started
+    root = Path(args.root) if args.root else rendered_dataset.build_rendered_dataset(params, workers=args.workers)
+    wall = None if args.root else time.perf_counter() - started
     build = label_quality.build_figures(root)
+    clutter_cpu = build["cpu_seconds_per_clutter_image"]
+    if not np.isfinite(clutter_cpu or np.nan) and args.clutter_cpu_seconds is not None:
+        clutter_cpu = args.clutter_cpu_seconds
     quality = label_quality.label_quality(root)
     roots = {"rendered (families)": root}
     reference = paths.reference_dir()
@@ -68,12 +76,20 @@ def main() -> None:
     checks = quality["hold_intervals"]
     images = sum(default.views_per_object())
     estimate = (images * build["cpu_seconds_per_image"]
-                + default.n_clutter_images * np.nan_to_num(build["cpu_seconds_per_clutter_image"])) / 2
-    key = rendered_dataset.dataset_key(params)
+                + default.n_clutter_images * np.nan_to_num(clutter_cpu)) / 2
+    if args.root:
+        key_record = {"manifest": rendered_dataset.read_manifest(root)["cache_key"]}
+    else:
+        key = rendered_dataset.dataset_key(params)
+        key_record = {"kind": key.kind, "short": key.short, "digest": key.digest}
     record = {
         "generator": params.generator,
+        "root": paths.display_path(root),
+        "clutter_cpu_seconds_per_image_used": clutter_cpu,
+        "clutter_cpu_seconds_source": "this root" if clutter_cpu == build["cpu_seconds_per_clutter_image"]
+                                      else "--clutter-cpu-seconds (an earlier measurement)",
         "params": asdict(params),
-        "cache_key": {"kind": key.kind, "short": key.short, "digest": key.digest},
+        "cache_key": key_record,
         "this_call_wall_s": wall,
         "build": build,
         "label_quality": quality,
