@@ -76,11 +76,12 @@ MANIFEST_FILE = "manifest.json"
 FIRST_IMAGE_ID = 100
 BACKGROUND_NAME = "pcdb_0000"
 
-FAMILY_CLEARANCE_M = (0.004, 0.012)
-FAMILY_CENTRE_DRAWS = 3
+FAMILY_CLEARANCE_M = (0.006, 0.016)
+FAMILY_CENTRE_DRAWS = 1
 """Default labelling (the labeller's own: 8-24 mm, 1 draw): clearance per side and the aligned candidates'
-centre draws (the narrowest of 3: handles, necks, thin parts, as Cornell's annotators grasp); chosen on
-the tuning half of the real subset's opening widths (docs/rendered_data.md)."""
+centre draws. 4-12 mm with 3 draws narrowed the openings (median 50.6 px against 54.7, tuning half 46.5)
+but its positives held 89.2% under perturbation, under the 90% bar, so the default stays at the measured
+6-16 mm, 1 draw (91.7%); see docs/rendered_data.md."""
 
 
 @dataclass(frozen=True)
