@@ -18,6 +18,12 @@ Image ids start at 0100 and run on, 100 per numbered folder; an object's images 
 object per image in a random resting pose, ``images_per_object`` views per object on average (Cornell:
 about 3.7), each with its own table, floor, lighting, camera distance / tilt / roll, colours and textures.
 
+Two generators (:data:`graspsr_lib.robot.dataset_objects.GENERATORS`): ``families`` (the default: objects
+with Cornell's shape vocabulary, :mod:`graspsr_lib.robot.families`, in the Cornell scene of
+:mod:`graspsr_lib.robot.cornell_scene` with its light and Kinect colour model) and ``pool`` (the earlier
+scaled pybullet_data meshes on a random table with the camera's image noise; the oversized-object test
+uses it).
+
 Built on first use into the model cache (:mod:`graspsr_lib.common.cache`), entry
 ``paths.cache_dir()/rendered_dataset/<digest[:16]>`` of :func:`dataset_key`: the key hashes the parameters,
 the seed, the pybullet_data meshes the pool is drawn from, the numerics packages' versions and the code
@@ -43,7 +49,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import pybullet as p
 import pybullet_data
 import tifffile
 from tqdm.auto import tqdm
@@ -52,8 +57,16 @@ from graspsr_lib.common.atomic import atomic_write_text
 from graspsr_lib.common.cache import Cache, CacheKey, make_key
 from graspsr_lib.common.lifeline import ORPHAN_EXIT_STATUS, exit_with_parent
 from graspsr_lib.common.provenance import sha256_file
-from graspsr_lib.grasp.cornell import inpaint_depth
-from graspsr_lib.robot import camera, labeller, objects, scene
+from graspsr_lib.robot import dataset_objects, labeller, objects
+from graspsr_lib.robot.rendered_views import (  # the per-task work of the build, re-exported here
+    ABLATIONS,
+    CLUTTER_OBJECT_ID_BASE,
+    LABELLER_SEED_TAG,
+    ObjectViews,
+    RenderedDatasetError,
+    render_clutter_view,
+    render_object_views,
+)
 
 DATASET_KIND = "rendered_dataset"
 """Cache kind of a rendered dataset."""
@@ -61,14 +74,14 @@ DATASET_ENTRY = "graspsr_lib.robot.rendered_dataset"
 """The module whose import closure is the code fingerprint of every rendered dataset."""
 MANIFEST_FILE = "manifest.json"
 FIRST_IMAGE_ID = 100
-CLUTTER_OBJECT_ID_BASE = 10000
 BACKGROUND_NAME = "pcdb_0000"
-LABELLER_SEED_TAG = 1
-"""Seed streams: ``[seed, 1, task, view]`` label; the quality check uses ``[seed, 2, ...]`` (never 1)."""
 
-
-class RenderedDatasetError(RuntimeError):
-    """Building the rendered dataset failed; the message names the object and the seed."""
+FAMILY_CLEARANCE_M = (0.006, 0.016)
+FAMILY_CENTRE_DRAWS = 1
+"""Default labelling (the labeller's own: 8-24 mm, 1 draw): clearance per side and the aligned candidates'
+centre draws. 4-12 mm with 3 draws narrowed the openings (median 50.6 px against 54.7, tuning half 46.5)
+but its positives held 89.2% under perturbation, under the 90% bar, so the default stays at the measured
+6-16 mm, 1 draw (91.7%); see docs/rendered_data.md."""
 
 
 @dataclass(frozen=True)
@@ -82,14 +95,15 @@ class RenderedDatasetParams:
         seed: the root of every random stream.
         camera_distance_m, camera_tilt_deg, camera_roll_deg: ranges of the dataset camera (uniform).
         table_friction, object_friction: ranges of lateral friction.
-        object_image_offset_px: where the object's centre sits in the image relative to the image centre,
-            ``(du, dv)`` pixels (u right, v down), before the aim jitter: Cornell's objects are not centred
-            in the frame; on the reference subset (images 0100-0148) the mean centre of the positive
-            rectangles is (-55, +35) px from the image centre (standard deviation 18 and 25 px, which the aim
-            jitter of +-6 cm / +-5 cm reproduces). Without it, the image-centre baseline scores 33% on the
-            rendered set against 0% on the real subset.
+        object_image_offset_px: the object's centre from the image centre, ``(du, dv)`` pixels (u right,
+            v down), before the aim jitter: on the reference subset the positives' mean centre is at
+            (-55, +35) px (sd 18 and 25 px, as the aim jitter of +-6 / +-5 cm gives); centred objects let
+            the image-centre baseline score 33% on the rendered set against 0% on the real subset.
         labelling, clutter_labelling: candidate budgets and label counts (single-object / clutter views).
         gripper: the labelling gripper.
+        generator: ``families`` (default) or ``pool`` (:data:`graspsr_lib.robot.dataset_objects.GENERATORS`).
+        ablate: parts of the ``families`` renderer switched off (:data:`rendered_views.ABLATIONS`; the
+            ablation benchmark's arms), none by default.
     """
 
     n_objects: int = 150
@@ -102,13 +116,24 @@ class RenderedDatasetParams:
     camera_roll_deg: tuple[float, float] = (-10.0, 10.0)
     object_friction: tuple[float, float] = (0.7, 1.0)
     object_image_offset_px: tuple[float, float] = (-55.0, 35.0)
-    labelling: labeller.LabellerConfig = field(default_factory=labeller.LabellerConfig)
+    labelling: labeller.LabellerConfig = field(
+        default_factory=lambda: labeller.LabellerConfig(clearance_m=FAMILY_CLEARANCE_M,
+                                                        centre_draws=FAMILY_CENTRE_DRAWS))
     clutter_labelling: labeller.LabellerConfig = field(
         default_factory=lambda: labeller.LabellerConfig(max_candidates=20, max_positives=3, max_negatives=2)
     )
     gripper: labeller.LabellingGripper = field(default_factory=labeller.LabellingGripper)
+    generator: str = "families"
+    ablate: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        unknown = [a for a in self.ablate if a not in ABLATIONS]
+        if unknown or (self.ablate and self.generator != "families"):
+            raise ValueError(f"RenderedDatasetParams.ablate = {self.ablate!r}; expected parts of {ABLATIONS} "
+                             f"with the 'families' generator (generator = {self.generator!r})")
+        if self.generator not in dataset_objects.GENERATORS:
+            raise ValueError(f"RenderedDatasetParams.generator = {self.generator!r}; expected one of "
+                             f"{dataset_objects.GENERATORS}")
         if self.n_objects < 1:
             raise ValueError(f"RenderedDatasetParams.n_objects = {self.n_objects}; expected >= 1")
         if self.images_per_object < 1:
@@ -202,255 +227,6 @@ def is_built(params: RenderedDatasetParams) -> bool:
     return Cache().lookup(dataset_key(params)) is not None
 
 
-# ---------------------------------------------------------------- one scene
-
-
-@dataclass
-class _Scene:
-    client: int
-    table: int
-    handle: labeller.GripperHandle
-
-
-def _build_scene(seed: list[int], rng: np.random.Generator, gripper: labeller.LabellingGripper) -> _Scene:
-    """A fresh client: table (random size, light colour, texture, position), floor, sometimes a back board,
-    and the parked labelling gripper."""
-    client = scene.connect(seed=int(np.random.SeedSequence(seed).generate_state(1)[0]))
-    size = (float(rng.uniform(0.9, 1.3)), float(rng.uniform(0.7, 1.0)))
-    centre = (float(rng.uniform(-0.2, 0.2)), float(rng.uniform(-0.12, 0.12)))
-    table = scene.add_table(client, size=size, centre=centre, yaw_deg=float(rng.uniform(-8, 8)), rng=rng)
-    scene.add_floor(client, height=-float(rng.uniform(0.6, 0.8)), rng=rng)
-    if rng.random() < 0.5:
-        scene.add_backdrop(
-            client, distance_m=centre[1] + size[1] / 2 + float(rng.uniform(0.0, 0.1)),
-            height_m=float(rng.uniform(0.3, 0.7)), yaw_deg=float(rng.uniform(-10, 10)),
-            colour=scene.random_light_colour(rng),
-        )
-    return _Scene(client, table, labeller.load_gripper(client, gripper))
-
-
-def _dataset_camera(params: RenderedDatasetParams, rng: np.random.Generator, target_xy: np.ndarray) -> camera.CameraSpec:
-    """A randomised Kinect-like camera aimed near ``target_xy`` on the table (leaning back towards -y), then
-    re-aimed so that ``target_xy`` appears about :attr:`RenderedDatasetParams.object_image_offset_px` from the
-    image centre, where Cornell's objects sit."""
-    target = (float(target_xy[0] + rng.uniform(-0.06, 0.06)), float(target_xy[1] + rng.uniform(-0.05, 0.05)), 0.0)
-    image_noise = camera.ImageNoise(
-        blur_sigma_px=float(rng.uniform(0.3, 1.0)), gain_jitter=0.02, noise_std=float(rng.uniform(1.0, 4.0))
-    )
-    pose = {"distance_m": float(rng.uniform(*params.camera_distance_m)),
-            "tilt_deg": float(rng.uniform(*params.camera_tilt_deg)),
-            "azimuth_deg": float(-90 + rng.uniform(-20, 20)),
-            "roll_deg": float(rng.uniform(*params.camera_roll_deg))}
-    spec = camera.kinect_dataset_camera(**pose, target=target, image_noise=image_noise)
-    du, dv = params.object_image_offset_px
-    if du == 0.0 and dv == 0.0:
-        return spec
-    k = spec.intrinsics
-    ray = camera.pixel_rays(spec, np.array([[k.cx - du, k.cy - dv]]))[0]
-    eye = np.asarray(spec.pose.eye)
-    aim = eye + ray * (-eye[2] / ray[2])
-    return camera.kinect_dataset_camera(**pose, target=(float(aim[0]), float(aim[1]), 0.0), image_noise=image_noise)
-
-
-def _sensor_outputs(spec: camera.CameraSpec, frame: camera.RGBD, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """RGB after a JPEG round trip (quality 80-95) and Cornell-style depth (range, holes inpainted)."""
-    quality = int(rng.integers(80, 96))
-    ok, encoded = cv2.imencode(".jpg", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
-    rgb = cv2.cvtColor(cv2.imdecode(encoded, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB) if ok else frame.rgb
-    depth = inpaint_depth(camera.range_from_depth(spec, frame.depth))
-    return rgb, depth
-
-
-def _pose_record(client: int, body: int) -> dict:
-    position, orientation = p.getBasePositionAndOrientation(body, physicsClientId=client)
-    return {"position": list(position), "orientation": list(orientation)}
-
-
-def _grasps_record(grasps: list[labeller.WorldGrasp]) -> list[dict]:
-    return [asdict(g) for g in grasps]
-
-
-def _on_table(client: int, body: int, table: int) -> bool:
-    return bool(p.getContactPoints(body, table, physicsClientId=client))
-
-
-@dataclass
-class _View:
-    """One finished image before it gets its id: arrays plus the scene record."""
-
-    rgb: np.ndarray
-    depth: np.ndarray
-    positives: np.ndarray
-    negatives: np.ndarray
-    record: dict
-    seconds: float
-    cpu_seconds: float
-
-
-@dataclass
-class ObjectViews:
-    """What one object task produced: its views, or why it was excluded, and per-view notes."""
-
-    object_id: int
-    name: str
-    views: list[_View]
-    excluded: str | None = None
-    dropped_views: list[str] = field(default_factory=list)
-
-
-def render_object_views(
-    params: RenderedDatasetParams, obj: objects.PoolObject, n_views: int, *, render=camera.render
-) -> ObjectViews:
-    """Render and label ``n_views`` views of one pool object (the per-object task of the build).
-
-    An object whose smallest jaw-line extent exceeds the gripper's opening is excluded (reported, not an
-    error); views where the object left the table or got no positive are dropped and noted.
-
-    Raises:
-        RenderedDatasetError: a PyBullet or render failure, naming the object and the seed.
-    """
-    result = ObjectViews(obj.object_id, obj.name, [])
-    gripper = params.gripper
-    for view in range(n_views):
-        seed = [params.seed, LABELLER_SEED_TAG, obj.object_id, view]
-        rng = np.random.default_rng(seed)
-        start, cpu_start = time.perf_counter(), time.process_time()
-        try:
-            built = _build_scene(seed, rng, gripper)
-        except (p.error, scene.SceneError) as error:
-            raise RenderedDatasetError(f"object {obj.name} (id {obj.object_id}), seed {seed}: {error}") from error
-        try:
-            c = built.client
-            body = objects.load_pool_object(c, obj, (0, 0, 0.5), rng=rng)
-            friction = float(rng.uniform(*params.object_friction))
-            drop_xy = rng.uniform(-0.08, 0.08, 2)
-            objects.drop_to_rest(c, body, rng, xy=drop_xy)
-            if not _on_table(c, body, built.table):
-                result.dropped_views.append(f"view {view}: object left the table")
-                continue
-            rest = np.asarray(p.getBasePositionAndOrientation(body, physicsClientId=c)[0])
-            spec = _dataset_camera(params, rng, rest[:2])
-            frame = render(c, spec, rng, lighting=camera.Lighting.random(rng))
-            hmap = labeller.height_map(spec, frame, body)
-            if hmap is None:
-                result.dropped_views.append(f"view {view}: object not visible")
-                continue
-            smallest = labeller.min_graspable_width(hmap, gripper)
-            limit = gripper.max_opening_m - 2 * params.labelling.clearance_m[0]
-            if smallest > limit:
-                result.excluded = (
-                    f"too large for the gripper: narrowest jaw-line extent {smallest * 1000:.0f} mm exceeds the "
-                    f"{gripper.max_opening_m * 1000:.0f} mm opening less clearance ({limit * 1000:.0f} mm)"
-                )
-                result.views = []
-                return result
-            state = p.saveState(physicsClientId=c)
-            labels = labeller.label_view(
-                built.handle, body, spec, frame, state, rng, params.labelling, base_friction=friction
-            )
-            if not labels.positives:
-                result.dropped_views.append(f"view {view}: no positive among {labels.candidates} candidates")
-                continue
-            rgb, depth = _sensor_outputs(spec, frame, rng)
-            record = {
-                "object": asdict(obj),
-                **_pose_record(c, body),
-                "friction": friction,
-                "camera": camera.spec_to_dict(spec),
-                "seed": seed,
-                "positives_world": _grasps_record(labels.positives),
-                "negatives_world": _grasps_record(labels.negatives),
-                "executions": labels.executions,
-                "candidates": labels.candidates,
-                "outcomes": labels.outcomes,
-            }
-            result.views.append(
-                _View(rgb, depth, labels.positive_rectangles, labels.negative_rectangles, record,
-                      time.perf_counter() - start, time.process_time() - cpu_start)
-            )
-        except (p.error, camera.RenderError, objects.ObjectError, scene.SceneError) as error:
-            raise RenderedDatasetError(f"object {obj.name} (id {obj.object_id}), seed {seed}: {error}") from error
-        finally:
-            scene.disconnect(built.client)
-    return result
-
-
-CLUTTER_MAX_EXTENT_M = 0.25
-"""Clutter scenes use pool objects no longer than this (the largest size family's limit)."""
-CLUTTER_ATTEMPTS = 3
-
-
-def render_clutter_view(params: RenderedDatasetParams, pool: list[objects.PoolObject], index: int) -> ObjectViews:
-    """One multi-object scene: ``params.clutter_objects`` pool objects (at most :data:`CLUTTER_MAX_EXTENT_M`
-    long) dropped close together, every object on the table labelled with the others as obstacles. A scene
-    without any positive is drawn again with the next seed, up to :data:`CLUTTER_ATTEMPTS` times."""
-    scene_id = CLUTTER_OBJECT_ID_BASE + index
-    result = ObjectViews(scene_id, "clutter", [])
-    candidates = [o for o in pool if max(o.extents_m) <= CLUTTER_MAX_EXTENT_M]
-    for attempt in range(CLUTTER_ATTEMPTS):
-        seed = [params.seed, LABELLER_SEED_TAG, scene_id, attempt]
-        view = _clutter_attempt(params, candidates, seed)
-        if view is not None:
-            result.name = f"clutter_{len(view.record['objects'])}objects"
-            result.views.append(view)
-            return result
-        result.dropped_views.append(f"clutter scene {index} attempt {attempt}: no positive")
-    return result
-
-
-def _clutter_attempt(params: RenderedDatasetParams, pool: list[objects.PoolObject], seed: list[int]) -> _View | None:
-    rng = np.random.default_rng(seed)
-    count = int(rng.integers(params.clutter_objects[0], params.clutter_objects[1] + 1))
-    chosen = [pool[int(k)] for k in rng.choice(len(pool), size=min(count, len(pool)), replace=False)]
-    names = ", ".join(o.name for o in chosen)
-    start, cpu_start = time.perf_counter(), time.process_time()
-    try:
-        built = _build_scene(seed, rng, params.gripper)
-    except (p.error, scene.SceneError) as error:
-        raise RenderedDatasetError(f"clutter scene ({names}), seed {seed}: {error}") from error
-    try:
-        c = built.client
-        bodies = []
-        for obj in chosen:
-            body = objects.load_pool_object(c, obj, (0, 0, 0.5), rng=rng)
-            objects.drop_to_rest(c, body, rng, xy=rng.uniform(-0.16, 0.16, 2))
-            bodies.append(body)
-        scene.step(c, 120)
-        on_table = [(o, b) for o, b in zip(chosen, bodies) if _on_table(c, b, built.table)]
-        if not on_table:
-            return None
-        centre = np.mean([p.getBasePositionAndOrientation(b, physicsClientId=c)[0][:2] for _, b in on_table], axis=0)
-        spec = _dataset_camera(params, rng, centre)
-        frame = camera.render(c, spec, rng, lighting=camera.Lighting.random(rng))
-        state = p.saveState(physicsClientId=c)
-        friction = float(np.mean(params.object_friction))
-        positives, negatives, owners_pos, owners_neg, per_object = [], [], [], [], []
-        for obj, body in on_table:
-            others = [b for _, b in on_table if b != body]
-            labels = labeller.label_view(
-                built.handle, body, spec, frame, state, rng, params.clutter_labelling,
-                base_friction=friction, obstacles=others,
-            )
-            positives.append(labels.positive_rectangles)
-            negatives.append(labels.negative_rectangles)
-            owners_pos += [obj.object_id] * len(labels.positives)
-            owners_neg += [obj.object_id] * len(labels.negatives)
-            per_object.append({"object": asdict(obj), **_pose_record(c, body),
-                               "positives_world": _grasps_record(labels.positives),
-                               "negatives_world": _grasps_record(labels.negatives)})
-        if not owners_pos:
-            return None
-        rgb, depth = _sensor_outputs(spec, frame, rng)
-        record = {"objects": per_object, "camera": camera.spec_to_dict(spec), "seed": seed,
-                  "positive_objects": owners_pos, "negative_objects": owners_neg, "friction": friction}
-        return _View(rgb, depth, np.concatenate(positives), np.concatenate(negatives), record,
-                     time.perf_counter() - start, time.process_time() - cpu_start)
-    except (p.error, camera.RenderError, objects.ObjectError, scene.SceneError) as error:
-        raise RenderedDatasetError(f"clutter scene ({names}), seed {seed}: {error}") from error
-    finally:
-        scene.disconnect(built.client)
-
-
 # ---------------------------------------------------------------- writing and the build
 
 
@@ -499,12 +275,12 @@ def _worker_started(builder_pid: int) -> None:
         os._exit(ORPHAN_EXIT_STATUS)
 
 
-def _run_object_task(args: tuple[RenderedDatasetParams, objects.PoolObject, int, str]) -> None:
+def _run_object_task(args: tuple[RenderedDatasetParams, dataset_objects.DatasetObject, int, str]) -> None:
     params, obj, n_views, folder = args
     _save_task(Path(folder), render_object_views(params, obj, n_views))
 
 
-def _run_clutter_task(args: tuple[RenderedDatasetParams, list[objects.PoolObject], int, str]) -> None:
+def _run_clutter_task(args: tuple[RenderedDatasetParams, list[dataset_objects.DatasetObject], int, str]) -> None:
     params, pool, index, folder = args
     _save_task(Path(folder), render_clutter_view(params, pool, index))
 
@@ -572,7 +348,8 @@ def _build(params: RenderedDatasetParams, key: CacheKey, staged: Path, work: Pat
            progress: bool) -> None:
     """Render every task not finished in ``work`` yet, then assemble the dataset into ``staged``."""
     started = time.perf_counter()
-    pool = objects.dataset_pool(params.n_objects, params.seed)
+    objects_of = "pool" if "families" in params.ablate else params.generator
+    pool = dataset_objects.dataset_pool(objects_of, params.n_objects, params.seed)
     tasks = work / "tasks"
     object_tasks = [(params, obj, n, str(tasks / f"object_{obj.object_id:04d}"))
                     for obj, n in zip(pool, params.views_per_object())]
