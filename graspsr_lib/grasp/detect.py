@@ -15,6 +15,12 @@ JSON's ``window`` gives the searched region in image pixels and says so). A pred
 outside the image (the offset reparametrisation lets a cell at the border predict one) is moved onto the
 image's edge, keeping its angle and size (:func:`clip_to_image`).
 
+Metric frames: ``--intrinsics fx,fy,cx,cy`` with a depth image adds each grasp in the camera frame (metres,
+approach along the optical axis, width in mm); ``--calibration MAP`` (written by ``graspsr calibrate``) shows
+the detector the image as the robot trials do (masked outside the map's learned workspace, optionally
+resampled to ``--mm-per-px``) and adds each grasp in robot coordinates (x, y, z, rotation, opening), by the
+trials' own code (:mod:`graspsr_lib.robot.calibrated_detect`); the JSON's ``frames`` says what each means.
+
 Default checkpoint: ``results/default/03_cornell_grasp_detection/ours360.pt``, the default profile's
 Ours(360) (Darknet-19, offset, RGB), committed with its provenance and its cache key. Checkpoints are read
 with ``weights_only=True`` (a pickle holding code is refused, never run). When the key recorded in the file
@@ -49,6 +55,9 @@ REGENERATE_COMMAND = f"graspsr run {TRAINING_NOTEBOOK} --profile default"
 """The command that writes ``ours360.pt`` again with the current code."""
 CACHE_KEY_ENTRY = "cache_key"
 """The entry of a detector checkpoint's ``extra`` holding the key record of the run that trained it."""
+CALIBRATED_NOTE = ("with --calibration the detector saw the image as in the robot trials: centred on the image, "
+                   "pixels outside the learned workspace (grown by margin_mm) replaced by the table's median colour "
+                   "and plane depth, resampled to mm_per_px when given (null: the camera's own scale)")
 SEARCH_NOTE = ("only the centred 360x360 window of the image is searched (the whole image when a side is under "
                "360 pixels); grasps outside it are not found")
 
@@ -244,6 +253,27 @@ def _out_dir(given: Path | None, rgb: Path) -> Path:
     return out_dir
 
 
+def _metric_options(args: argparse.Namespace) -> tuple[Any, Any, Any]:
+    """``(intrinsics or None, calibration or None, detector view or None)`` from ``--intrinsics``,
+    ``--calibration``, ``--mm-per-px`` and ``--margin-mm`` (robot modules imported only when asked for)."""
+    intrinsics = calibration = view = None
+    if getattr(args, "intrinsics", None) is not None:
+        from graspsr_lib.robot.grasp_frames import parse_intrinsics
+
+        intrinsics = parse_intrinsics(args.intrinsics)
+        if args.depth is None:
+            raise ValueError("--intrinsics needs the DEPTH image (the camera frame's z comes from it)")
+    if getattr(args, "calibration", None) is not None:
+        from graspsr_lib.robot.calibration_map import load_calibration
+        from graspsr_lib.robot.detector_view import DetectorView
+
+        calibration = load_calibration(args.calibration)
+        view = DetectorView(mm_per_px=args.mm_per_px, margin_mm=args.margin_mm)
+    elif getattr(args, "mm_per_px", None) is not None:
+        raise ValueError("--mm-per-px needs --calibration (the map gives the image's own mm per pixel)")
+    return intrinsics, calibration, view
+
+
 def run_detect(args: argparse.Namespace) -> int:
     """Run ``detect``: write ``<stem>_grasps.json`` and ``<stem>_grasps.png``; print their paths.
 
@@ -262,18 +292,35 @@ def run_detect(args: argparse.Namespace) -> int:
         model = committed.model
         rgb = read_rgb(args.rgb)
         depth = read_depth(args.depth, rgb.shape[:2]) if args.depth is not None else None
+        intrinsics, calibration, view = _metric_options(args)
+        if model.config.channels == "rgd" and depth is None:
+            raise ValueError("this checkpoint is an RG-D detector: pass the DEPTH file as well")
         window = detection_window(rgb.shape[:2], model.config.input_size[0])
         from graspsr_lib.grasp.export import detect_runner
 
         runner, choice = detect_runner(model, checkpoint, committed.extra, getattr(args, "backend", "torch"),
                                        window.output_size)
-        detections = detect_image(runner, rgb, depth, k=args.top_k)
+        extra: dict[str, Any] = {"backend": choice.as_record()}
+        if calibration is None:
+            detections = detect_image(runner, rgb, depth, k=args.top_k)
+        else:
+            from graspsr_lib.robot.calibrated_detect import detect_through_view
+
+            detections, shown = detect_through_view(runner, model.config.input_size[0], rgb, depth, calibration, view,
+                                                    k=args.top_k)
+            window = None
+            extra["detector_input"] = {**view.as_dict(), "scale_input_px_per_image_px": shown.scale,
+                                       "centre_px": list(shown.anchor_px), "note": CALIBRATED_NOTE}
+        if intrinsics is not None or calibration is not None:
+            from graspsr_lib.robot.calibrated_detect import grasp_frames
+
+            extra |= grasp_frames(detections, depth, intrinsics=intrinsics, calibration=calibration)
         out_dir = _out_dir(args.out_dir, args.rgb)
         json_path, png_path = out_dir / f"{args.rgb.stem}_grasps.json", out_dir / f"{args.rgb.stem}_grasps.png"
         atomic_write_text(json_path, json.dumps(detections_json(detections, image=args.rgb, checkpoint=checkpoint,
                                                                  model=model, window=window,
                                                                  checkpoint_warnings=committed.warnings)
-                                         | {"backend": choice.as_record()}, indent=1))
+                                         | extra, indent=1))
         overlay_png(rgb, detections, png_path)
     except (FileNotFoundError, ValueError, OSError) as error:
         print(f"graspsr detect: error: {error}", file=sys.stderr)

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 import pybullet as p
 
-from graspsr_lib.robot import calibration as cal
+from graspsr_lib.robot.calibration_map import RobotCalibration
 from graspsr_lib.robot.objects import load_novel_object
 from graspsr_lib.robot.trials import (FAILURES, NOVEL_OBJECT_ORDER, Method, TrialConfig, attempt_grasp, calibrate_setup,
                                       check_object_name, method_name, release_and_park, settle)
@@ -53,7 +53,7 @@ def drop_heap(workspace: RobotWorkspace, names: Sequence[str], rng: np.random.Ge
 
 
 def run_clutter_trial(method: Method, n_objects: int, *, seed: int, config: TrialConfig = TrialConfig(),
-                      calibration: cal.VisionToRobotMap | None = None, objects: Sequence[str] | None = None,
+                      calibration: RobotCalibration | None = None, objects: Sequence[str] | None = None,
                       max_attempts: int | None = None, spread_mm: float = 50.0) -> pd.DataFrame:
     """Pick a heap of ``n_objects`` novel objects until none is left or two attempts in a row fail (or
     ``max_attempts``, default ``2 n_objects + 2``). ``objects`` defaults to the novel objects drawn without

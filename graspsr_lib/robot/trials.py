@@ -2,20 +2,24 @@
 
 **Protocol.** After the learning-based calibration (:func:`learn_calibration`, the automatic placements of
 :mod:`graspsr_lib.robot.calibration`), each of the six novel objects is dropped ``repetitions`` times at a
-random reachable pose (:func:`place_object`). The arm is parked out of view, the robot camera's 360x360
-workspace crop (:meth:`~graspsr_lib.robot.workspace.RobotWorkspace.capture_crop`) goes to the method, its
-top grasp is mapped to the robot with the *learned* map (never the simulator's camera model), the gripper
+random reachable pose (:func:`place_object`). The arm is parked, the robot camera's 360x360 workspace crop
+(:meth:`~graspsr_lib.robot.workspace.RobotWorkspace.capture_crop`) is turned into the detector's input by
+the trial's :class:`~graspsr_lib.robot.detector_view.DetectorView` (pixels outside the learned workspace
+masked, so the arm's base is never shown; the camera's own scale or a resampled one), the method's top
+grasp is mapped back to the crop and to the robot with the *learned* map (never the simulator's camera
+model), the gripper
 opens to its maximum (27.5 mm, the thesis's known ``w``; the predicted width is only reported), the arm
 approaches from above, closes, lifts ``lift_mm`` and holds. A trial succeeds when the object stays lifted
 for ``hold_s`` (3 s). Failures are ``no detection`` (empty detections), ``unreachable`` (the pose is
 outside the arm's reach or joint ranges), ``missed`` (not lifted) and ``slipped`` (lifted, dropped before
 ``hold_s``).
 
-**Grasp height.** The thesis's 4-axis arm needs a height the 5-D grasp does not give; it comes from the
-crop's depth, the same rule for every method (:func:`plan_grasp`): the table plane is fitted to the crop's
-depth, heights are read along the jaw line over the finger width, and the fingertips go as low as the
-surface under the open fingers allows (1 mm above it, at least 1 mm above the table), but no deeper than
-the fingers are long below the object's top.
+**Grasp height.** From the crop's depth, the same rule for every method
+(:mod:`graspsr_lib.robot.grasp_planning`, shared with ``graspsr detect --calibration``).
+
+**Audit.** Each trial records how many pixels of the detector's input show the arm in the simulator's
+segmentation (``input_arm_px``, 0 by construction of the mask) and whether the executed grasp's centre
+lies on the arm in the crop (``grasp_on_arm``); the simulator's truth is used for these records only.
 
 **Fairness.** Trial seeds depend on the experiment seed, the object and the repetition only, so every
 method meets the same object poses; each trial of :func:`run_trials` runs in a fresh build of the same
@@ -34,7 +38,6 @@ from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Protocol, runtime_checkable
 
-import cv2
 import numpy as np
 import pandas as pd
 import pybullet as p
@@ -43,9 +46,14 @@ from tqdm import tqdm
 from graspsr_lib.grasp.inference import Detections
 from graspsr_lib.grasp.rectangles import grasp_to_corners
 from graspsr_lib.robot import calibration as cal
-from graspsr_lib.robot.arm import (FINGER_LENGTH_M, FINGER_THICKNESS_M, FINGER_WIDTH_M, TCP_ABOVE_FINGERTIP_M,
-                                   UnreachablePoseError, inverse_kinematics, max_height_mm, yaw_within_wrist_range)
+from graspsr_lib.robot.arm import UnreachablePoseError, inverse_kinematics, max_height_mm
+from graspsr_lib.robot.grasp_planning import (GRIP_DEPTH_MAX_MM, MIN_TIP_MM, TIP_ABOVE_SURFACE_MM,  # noqa: F401
+                                              GraspPlan, heights_above_table_mm, jaw_profile_mm, pixel_jacobian,
+                                              plan_robot_grasp, table_plane_depth)
+from graspsr_lib.robot.calibration_map import RobotCalibration, fit_calibration
+from graspsr_lib.robot.detector_view import DetectorInput, DetectorView, detector_input
 from graspsr_lib.robot.objects import NOVEL_OBJECTS, load_novel_object
+from graspsr_lib.robot.side_camera import capture_side
 from graspsr_lib.robot.workspace import RobotWorkspace, WorkspaceConfig, build_workspace, sample_workspace_xy
 
 NOVEL_OBJECT_ORDER: tuple[str, ...] = tuple(NOVEL_OBJECTS)
@@ -55,23 +63,20 @@ HOLD_CHECK_S = 0.05
 """Interval (s) at which the hold is checked."""
 LIFTED_FRACTION = 0.5
 """An object counts as lifted while it is at least this fraction of the achieved lift above its rest height."""
-MIN_TIP_MM = 1.0
-"""Lowest fingertip height above the table (mm), as in the calibration's grasps."""
-TIP_ABOVE_SURFACE_MM = 1.0
-"""Fingertips stop this far above the highest surface under the open fingers (mm)."""
-GRIP_DEPTH_MAX_MM = 1000.0 * FINGER_LENGTH_M - 4.0
-"""Deepest the fingers reach below the object's top (mm): finger length less a margin to the gripper body."""
 APPROACH_CLEARANCE_MM = 10.0
 """The fingertips arrive above the grasp at least this far above the object's top (mm)."""
 PROGRESS_MININTERVAL_S = 5.0
+FRAME_STAGES: tuple[str, ...] = ("approach", "closed", "lifted", "held")
+"""When a recorded execution takes its side-camera frames: at the grasp pose with the gripper open, after
+closing, after lifting, at the end of the hold."""
 
 
 # Configuration ---------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
 class TrialConfig:
-    """The trial protocol. The input size (360 or 224) is the method adapter's business: every method
-    receives the 360x360 crop.
+    """The trial protocol. The input size (360 or 224) is the method adapter's business: every learned method
+    receives the 360x360 input of ``view``.
 
     Attributes:
         repetitions: trials per object (thesis: 5).
@@ -81,7 +86,9 @@ class TrialConfig:
         calibration_placements: automatic placements of the learned calibration (thesis: more than 40 suffice).
         calibration_method: map fitted to them (:data:`graspsr_lib.robot.calibration.METHODS`).
         workspace: the scene (camera, lens, arm).
-        record_frames: keep crops after closing, after lifting and after the hold (for an image strip).
+        view: what a learned method is shown (:class:`~graspsr_lib.robot.detector_view.DetectorView`).
+        record_frames: keep side-camera frames at the approach, after closing, after lifting and after the hold
+            (:mod:`graspsr_lib.robot.side_camera`, for an image strip).
     """
 
     repetitions: int = 5
@@ -91,6 +98,7 @@ class TrialConfig:
     calibration_placements: int = 50
     calibration_method: str = "lasso_affine"
     workspace: WorkspaceConfig = WorkspaceConfig()
+    view: DetectorView = DetectorView()
     record_frames: bool = False
 
     def __post_init__(self) -> None:
@@ -131,21 +139,22 @@ def trial_seed(seed: int, object_name: str, repetition: int) -> int:
 # Calibration -----------------------------------------------------------------------------------------
 
 def learn_calibration(workspace: RobotWorkspace, *, n_placements: int, seed: int, method: str = "lasso_affine",
-                      progress: bool = False) -> cal.VisionToRobotMap:
+                      progress: bool = False) -> RobotCalibration:
     """The thesis's learned vision-to-robot map: ``n_placements`` automatic placements of the calibration
     puck (:func:`~graspsr_lib.robot.calibration.collect_placements`, colour and depth only), the map
-    ``method`` fitted to those whose puck was found. The puck stays in ``workspace``: use a workspace
-    for calibrating only."""
+    ``method`` fitted to those whose puck was found (:func:`~graspsr_lib.robot.calibration_map.fit_calibration`,
+    as ``graspsr calibrate``: with its held-out error and learned workspace), the table height the
+    controller placed on. The puck stays in ``workspace``: use a workspace for calibrating only."""
     placements = cal.collect_placements(workspace, n_placements, seed=seed, audit=False, progress=progress,
                                         description="calibration")
     found = placements[placements["found"]]
     if len(found) < cal.MIN_SAMPLES[method] or len(found) < 3:
         raise ValueError(f"learn_calibration: the puck was found in {len(found)} of {n_placements} placements; "
                          f"expected at least 3 for {method!r}")
-    return cal.fit_map(method, *cal.pairs(found), seed=seed)
+    return fit_calibration(*cal.pairs(found), method=method, table_z_mm=workspace.table_z_mm, seed=seed)
 
 
-def calibrate_setup(config: TrialConfig, *, progress: bool = False) -> cal.VisionToRobotMap:
+def calibrate_setup(config: TrialConfig, *, progress: bool = False) -> RobotCalibration:
     """:func:`learn_calibration` on a build of ``config``'s set-up (closed afterwards)."""
     workspace = build_workspace(config.setup_seed(), config.workspace)
     try:
@@ -159,9 +168,9 @@ def calibrate_setup(config: TrialConfig, *, progress: bool = False) -> cal.Visio
 
 @runtime_checkable
 class GraspMethod(Protocol):
-    """A learned method: sees only the crop. ``rgb`` uint8 ``(360, 360, 3)``, ``depth`` float32 ``(360, 360)``
-    metres (0 = hole); returns :class:`~graspsr_lib.grasp.inference.Detections` in crop pixels, most
-    probable first (empty = no detection)."""
+    """A learned method: sees only the detector input. ``rgb`` uint8 ``(360, 360, 3)``, ``depth`` float32
+    ``(360, 360)`` metres (0 = hole); returns :class:`~graspsr_lib.grasp.inference.Detections` in the input's
+    pixels, most probable first (empty = no detection)."""
 
     name: str
 
@@ -173,7 +182,7 @@ class TrialObservation:
     """What a reference method sees: the crop, the mask of the graspable objects, and the scene.
 
     Attributes:
-        rgb, depth: the crop, as a :class:`GraspMethod` gets it.
+        rgb, depth: the crop (the calibration's pixels).
         target_mask: bool ``(360, 360)``, pixels of the objects to pick (segmentation: simulator truth).
         segmentation: int32 ``(360, 360)``, PyBullet body id per pixel (-1 background).
         bodies: PyBullet ids of those objects.
@@ -181,6 +190,8 @@ class TrialObservation:
         calibration: the learned map the trial uses.
         config: the protocol.
         seed: the trial's seed.
+        view: what a :class:`GraspMethod` gets (:class:`~graspsr_lib.robot.detector_view.DetectorInput`,
+            with the simulator's segmentation of its shown pixels).
     """
 
     rgb: np.ndarray
@@ -189,9 +200,24 @@ class TrialObservation:
     segmentation: np.ndarray
     bodies: tuple[int, ...]
     workspace: RobotWorkspace
-    calibration: cal.VisionToRobotMap
+    calibration: RobotCalibration
     config: TrialConfig
     seed: int
+    view: DetectorInput | None = None
+    probability: float = math.nan
+
+    def input_arm_px(self) -> int:
+        """Pixels of the detector input that show the arm (simulator segmentation; 0 expected)."""
+        if self.view is None or self.view.segmentation is None:
+            return 0
+        return int((self.view.segmentation == self.workspace.arm.body).sum())
+
+    def on_arm(self, grasp_px: np.ndarray) -> bool:
+        """Whether a grasp's centre (crop pixels) lies on the arm in the crop's segmentation."""
+        height, width = self.segmentation.shape
+        col = int(np.clip(round(float(grasp_px[0])), 0, width - 1))
+        row = int(np.clip(round(float(grasp_px[1])), 0, height - 1))
+        return bool(self.segmentation[row, col] == self.workspace.arm.body)
 
     def heights_mm(self) -> np.ndarray:
         """:func:`heights_above_table_mm` of the crop's depth."""
@@ -220,130 +246,14 @@ def detections_from_grasps(grasps: np.ndarray, probability: np.ndarray | None = 
 NO_DETECTION = detections_from_grasps(np.zeros((0, 5)))
 
 
-# Depth: heights above the table ------------------------------------------------------------------------
-
-def table_plane_depth(depth: np.ndarray, *, iterations: int = 4, inlier_mm: float = 3.0, step: int = 4) -> np.ndarray:
-    """Depth (m) of the table plane at every pixel ``(H, W)``, fitted to ``depth`` ``(H, W)`` (0 = hole).
-
-    A plane's inverse depth is affine in the pixel, ``1 / z = a u + b v + c``; fitted by least squares on
-    every ``step``-th pixel, then refitted ``iterations`` times on the pixels within ``inlier_mm`` of it
-    (the table dominates the workspace crop; objects and the parked arm drop out).
-    """
-    z = np.asarray(depth, dtype=np.float64)
-    if z.ndim != 2:
-        raise ValueError(f"table_plane_depth: depth of shape {z.shape}; expected (H, W)")
-    v, u = np.mgrid[0:z.shape[0]:step, 0:z.shape[1]:step]
-    sample = z[::step, ::step]
-    keep = sample > 0
-    if keep.sum() < 3:
-        raise ValueError("table_plane_depth: fewer than 3 valid depth pixels; expected a view of the table")
-    design = np.stack([u[keep], v[keep], np.ones(int(keep.sum()))], axis=1).astype(np.float64)
-    target = 1.0 / sample[keep]
-    chosen = np.ones(len(target), bool)
-    for _ in range(iterations + 1):
-        coefficients = np.linalg.lstsq(design[chosen], target[chosen], rcond=None)[0]
-        plane = 1.0 / (design @ coefficients)
-        chosen = np.abs(plane - 1.0 / target) < inlier_mm / 1000.0
-        if chosen.sum() < 3:
-            break
-    vv, uu = np.mgrid[0:z.shape[0], 0:z.shape[1]]
-    return 1.0 / (coefficients[0] * uu + coefficients[1] * vv + coefficients[2])
-
-
-def heights_above_table_mm(depth: np.ndarray) -> np.ndarray:
-    """Height (mm) above the fitted table plane per pixel, float32 ``(H, W)``; holes filled from their
-    neighbours, a 3x3 median against the sensor noise."""
-    z = np.asarray(depth, dtype=np.float64)
-    heights = 1000.0 * (table_plane_depth(z) - z)
-    holes = z <= 0
-    heights[holes] = 0.0
-    heights = heights.astype(np.float32)
-    if holes.any():
-        filled = cv2.dilate(heights, np.ones((3, 3), np.uint8))
-        heights = np.where(holes, filled, heights)
-    return cv2.medianBlur(heights, 3)
-
-
-# Planning --------------------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class GraspPlan:
-    """A detected grasp made executable: robot pose and what the depth says about it (mm, deg).
-
-    ``x_mm, y_mm, z_mm, r_deg``: the TCP pose at the grasp (``r`` within the wrist's range);
-    ``tip_mm``: fingertip height above the table; ``top_mm``: highest surface between the open jaws;
-    ``under_mm``: highest surface under the open fingers; ``predicted_width_mm``: the detection's ``w``
-    through the map (reported only: the gripper opens fully); ``gap_mm``: the smaller free space between
-    an open jaw and the material it will squeeze (negative or NaN: none to squeeze).
-    """
-
-    x_mm: float
-    y_mm: float
-    z_mm: float
-    r_deg: float
-    tip_mm: float
-    top_mm: float
-    under_mm: float
-    predicted_width_mm: float
-    gap_mm: float
-
-
-def pixel_jacobian(calibration: cal.VisionToRobotMap, centre_px: np.ndarray) -> np.ndarray:
-    """``(2, 2)`` mm per pixel of the map at ``centre_px`` (central differences of one pixel)."""
-    c = np.asarray(centre_px, dtype=np.float64).reshape(2)
-    steps = np.array([[0.5, 0.0], [0.0, 0.5]])
-    forward = calibration(c + steps)
-    backward = calibration(c - steps)
-    return (forward - backward).T
-
-
-def jaw_profile_mm(heights: np.ndarray, calibration: cal.VisionToRobotMap, centre_px: np.ndarray, x_mm: float,
-                   y_mm: float, r_deg: float, reach_mm: float, band_mm: float,
-                   step_mm: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """Surface height (mm) along the closing line of a robot grasp, the highest over a band ``band_mm`` wide.
-
-    Robot points along the closing direction ``(-sin r, cos r)`` within ``reach_mm`` of ``(x_mm, y_mm)``
-    go to crop pixels through the inverse of the map's local Jacobian at ``centre_px``. Returns
-    ``s`` ``(S,)`` (mm along the line) and ``profile`` ``(S,)`` (mm; 0 off the crop).
-    """
-    r = math.radians(r_deg)
-    closing = np.array([-math.sin(r), math.cos(r)])
-    plate = np.array([math.cos(r), math.sin(r)])
-    s = np.arange(-reach_mm, reach_mm + 1e-9, step_mm)
-    t = np.linspace(-band_mm / 2, band_mm / 2, max(2, int(round(band_mm / 2.0)) + 1))
-    offsets = s[:, None, None] * closing + t[None, :, None] * plate
-    inverse = np.linalg.inv(pixel_jacobian(calibration, centre_px))
-    base = np.asarray(calibration(np.asarray(centre_px, float).reshape(1, 2))[0])
-    target = np.array([x_mm, y_mm]) - base
-    pixels = np.asarray(centre_px, float) + (offsets + target) @ inverse.T
-    col, row = np.rint(pixels[..., 0]).astype(int), np.rint(pixels[..., 1]).astype(int)
-    inside = (row >= 0) & (row < heights.shape[0]) & (col >= 0) & (col < heights.shape[1])
-    values = np.zeros(row.shape, np.float64)
-    values[inside] = heights[row[inside], col[inside]]
-    return s, values.max(axis=1)
-
+# Planning (graspsr_lib.robot.grasp_planning) -------------------------------------------------
 
 def plan_grasp(grasp_px: np.ndarray, heights: np.ndarray, calibration: cal.VisionToRobotMap,
                workspace: RobotWorkspace) -> GraspPlan:
-    """The executable form of a crop-pixel grasp ``[x, y, theta, w, h]`` (see the module docstring's
-    grasp-height rule); ``heights`` from :func:`heights_above_table_mm`."""
-    g = np.asarray(grasp_px, dtype=np.float64).reshape(5)
-    mapped = cal.map_grasps(calibration, g[None]).iloc[0]
-    x, y = float(mapped["x_mm"]), float(mapped["y_mm"])
-    r = yaw_within_wrist_range(x, y, float(mapped["r_deg"]), workspace.config.arm)
-    half_open = workspace.config.arm.gripper_max_open_mm / 2.0
-    finger = 1000.0 * FINGER_THICKNESS_M
-    s, profile = jaw_profile_mm(heights, calibration, g[:2], x, y, r, half_open + finger + 1.0,
-                                1000.0 * FINGER_WIDTH_M)
-    between = np.abs(s) < half_open
-    under_fingers = ~between
-    top = float(profile[between].max()) if between.any() else 0.0
-    under = float(profile[under_fingers].max())
-    tip = max(MIN_TIP_MM, under + TIP_ABOVE_SURFACE_MM, top - GRIP_DEPTH_MAX_MM)
-    material = between & (profile > tip + 1.0)
-    gap = float(half_open - np.abs(s[material]).max()) if material.any() else math.nan
-    z = workspace.table_z_mm + tip + 1000.0 * TCP_ABOVE_FINGERTIP_M
-    return GraspPlan(x, y, z, r, tip, top, under, float(mapped["w_mm"]), gap)
+    """:func:`~graspsr_lib.robot.grasp_planning.plan_robot_grasp` with ``workspace``'s table height and arm."""
+    return plan_robot_grasp(grasp_px, heights, calibration, table_z_mm=workspace.table_z_mm,
+                            arm=workspace.config.arm)
+
 
 
 # Executing -------------------------------------------------------------------------------------------
@@ -371,7 +281,8 @@ def hold_failure(lifted: bool, held_s: float, hold_s: float) -> str:
 @dataclass
 class Execution:
     """What happened to a grasp: ``failure`` (``""`` = success), the body lifted (-1: none), how long it was
-    held (s), the rise at the end of the lift (mm), and frames (uint8 crops) when recorded."""
+    held (s), the rise at the end of the lift (mm), and side-camera frames (uint8, one per
+    :data:`FRAME_STAGES`) when recorded."""
 
     failure: str
     body: int
@@ -390,7 +301,9 @@ def execute_plan(workspace: RobotWorkspace, plan: GraspPlan, bodies: Sequence[in
     """Execute ``plan`` with the arm's PTP interface: open fully, jump to the grasp (arriving from above the
     object's top), close, lift ``lift_mm`` (capped at the arm's reach), hold ``hold_s`` checking every
     :data:`HOLD_CHECK_S`. The body of ``bodies`` that rose most is the one judged. ``UnreachablePoseError``
-    propagates (nothing moves when the grasp pose itself is unreachable)."""
+    propagates (nothing moves when the grasp pose itself is unreachable). ``record_frames``: a side-camera
+    frame at each of :data:`FRAME_STAGES` (:func:`~graspsr_lib.robot.side_camera.capture_side`, aimed at
+    the grasp)."""
     arm = workspace.arm
     inverse_kinematics(plan.x_mm, plan.y_mm, plan.z_mm, plan.r_deg, arm.spec)
     rest = _heights_mm(workspace, bodies)
@@ -398,9 +311,14 @@ def execute_plan(workspace: RobotWorkspace, plan: GraspPlan, bodies: Sequence[in
     arm.gripper_open()
     clearance = max(20.0, plan.top_mm - plan.tip_mm + APPROACH_CLEARANCE_MM)
     arm.jump_to(plan.x_mm, plan.y_mm, plan.z_mm, plan.r_deg, clearance_mm=clearance)
+
+    def record() -> None:
+        if record_frames:
+            frames.append(capture_side(workspace, (plan.x_mm, plan.y_mm)))
+
+    record()
     arm.gripper_close()
-    if record_frames:
-        frames.append(workspace.capture_crop().rgb)
+    record()
     ceiling = max_height_mm(round(plan.x_mm, 1), round(plan.y_mm, 1), round(plan.r_deg, 1), arm.spec,
                             z_from=-200.0, z_to=150.0) - 0.5
     lift_z = max(plan.z_mm, min(plan.z_mm + lift_mm, ceiling))
@@ -409,8 +327,7 @@ def execute_plan(workspace: RobotWorkspace, plan: GraspPlan, bodies: Sequence[in
     chosen = int(np.argmax(rise))
     threshold = max(5.0, LIFTED_FRACTION * (lift_z - plan.z_mm))
     lifted = bool(rise[chosen] >= threshold)
-    if record_frames:
-        frames.append(workspace.capture_crop().rgb)
+    record()
     n_checks = max(1, int(math.ceil(hold_s / HOLD_CHECK_S - 1e-9)))
     times, trace = [], []
     for k in range(1, n_checks + 1):
@@ -420,8 +337,7 @@ def execute_plan(workspace: RobotWorkspace, plan: GraspPlan, bodies: Sequence[in
         if trace[-1] < threshold:
             break
     held = held_duration_s(trace, times, threshold) if lifted else 0.0
-    if record_frames:
-        frames.append(workspace.capture_crop().rgb)
+    record()
     failure = hold_failure(lifted, held, hold_s)
     return Execution(failure, bodies[chosen] if lifted else -1, held, float(rise[chosen]), frames)
 
@@ -475,8 +391,10 @@ def object_pose_mm(workspace: RobotWorkspace, body: int) -> tuple[float, float, 
 @dataclass
 class TrialResult:
     """One trial. ``grasp_px`` ``[x, y, theta, w, h]`` in crop pixels (NaN when no detection); ``robot_pose``
-    ``(x, y, z, r)`` mm/deg used (NaN when none); ``crop_rgb`` the image the method saw; ``frames`` crops
-    after closing, lifting and holding when recorded."""
+    ``(x, y, z, r)`` mm/deg used (NaN when none); ``grasp_probability`` the executed detection's (NaN when
+    none); ``input_arm_px`` arm pixels in the detector input and ``grasp_on_arm`` (see the module
+    docstring's audit); ``input_mm_per_px`` the input's scale at its centre; ``crop_rgb``, ``crop_depth`` the crop
+    and ``input_rgb`` the detector's input; ``frames`` side-camera frames (:data:`FRAME_STAGES`) when recorded."""
 
     method: str
     object: str
@@ -493,6 +411,12 @@ class TrialResult:
     object_pose: tuple[float, float, float]
     crop_rgb: np.ndarray
     frames: list[np.ndarray] = field(default_factory=list)
+    grasp_probability: float = math.nan
+    input_arm_px: int = 0
+    grasp_on_arm: bool = False
+    input_mm_per_px: float = math.nan
+    input_rgb: np.ndarray | None = None
+    crop_depth: np.ndarray | None = None
 
     def as_row(self) -> dict:
         """The scalar fields, flattened for a DataFrame row (no images)."""
@@ -504,7 +428,9 @@ class TrialResult:
                 "grasp_theta_rad": theta, "grasp_w_px": w, "grasp_h_px": h,
                 "predicted_width_mm": self.predicted_width_mm, "robot_x_mm": rx, "robot_y_mm": ry, "robot_z_mm": rz,
                 "robot_r_deg": rr, "tip_mm": self.tip_mm, "hold_time_s": self.hold_time_s,
-                "lift_rise_mm": self.lift_rise_mm, "object_x_mm": ox, "object_y_mm": oy, "object_yaw_deg": oyaw}
+                "lift_rise_mm": self.lift_rise_mm, "object_x_mm": ox, "object_y_mm": oy, "object_yaw_deg": oyaw,
+                "grasp_probability": self.grasp_probability, "input_arm_px": self.input_arm_px,
+                "grasp_on_arm": self.grasp_on_arm, "input_mm_per_px": self.input_mm_per_px}
 
 
 def method_name(method: Method) -> str:
@@ -516,28 +442,41 @@ def method_name(method: Method) -> str:
 
 
 def propose(method: Method, observation: TrialObservation) -> Detections:
-    """The method's detections: a :class:`ReferenceMethod` gets the observation, a :class:`GraspMethod`
-    only the crop's colour and depth (copies)."""
+    """The method's detections in crop pixels: a :class:`ReferenceMethod` gets the observation, a
+    :class:`GraspMethod` only the detector input's colour and depth (copies), its grasps mapped back to the
+    crop (:meth:`~graspsr_lib.robot.detector_view.DetectorInput.to_image_px`)."""
     if isinstance(method, ReferenceMethod):
         return method.propose(observation)
     if isinstance(method, GraspMethod):
-        return method.detect(observation.rgb.copy(), observation.depth.copy())
+        view = observation.view
+        if view is None:
+            raise ValueError("propose: a learned method needs the observation's detector input (view)")
+        found = method.detect(view.rgb.copy(), view.depth.copy())
+        return detections_from_grasps(view.to_image_px(found.grasps), found.probability)
     raise ValueError(f"method {method!r}: expected detect(rgb, depth) or propose(observation)")
 
 
-def attempt_grasp(workspace: RobotWorkspace, calibration: cal.VisionToRobotMap, method: Method,
+def observe(workspace: RobotWorkspace, calibration: RobotCalibration, bodies: Sequence[int], *, config: TrialConfig,
+            seed: int) -> TrialObservation:
+    """Look: the crop, the masks of ``bodies`` and the detector input of ``config.view``."""
+    frame = workspace.capture_crop()
+    view = detector_input(frame.rgb, frame.depth, calibration, config.view, segmentation=frame.segmentation)
+    return TrialObservation(frame.rgb, frame.depth, np.isin(frame.segmentation, list(bodies)), frame.segmentation,
+                            tuple(bodies), workspace, calibration, config, seed, view)
+
+
+def attempt_grasp(workspace: RobotWorkspace, calibration: RobotCalibration, method: Method,
                   bodies: Sequence[int], *, config: TrialConfig,
                   seed: int) -> tuple[TrialObservation, np.ndarray | None, GraspPlan | None, Execution]:
-    """Look, detect, plan and execute once; returns ``(observation, grasp_px or None, plan or None,
-    execution)`` where a missing detection or an unreachable pose is an :class:`Execution` with that failure."""
-    frame = workspace.capture_crop()
-    observation = TrialObservation(frame.rgb, frame.depth, np.isin(frame.segmentation, list(bodies)),
-                                   frame.segmentation, tuple(bodies),
-                                   workspace, calibration, config, seed)
+    """Look, detect, plan and execute the top-1 grasp once; returns ``(observation, grasp_px or None, plan or
+    None, execution)`` where a missing detection or an unreachable pose is an :class:`Execution` with that
+    failure; ``observation.probability`` holds the executed detection's probability."""
+    observation = observe(workspace, calibration, bodies, config=config, seed=seed)
     detections = propose(method, observation)
     if len(detections.grasps) == 0:
         return observation, None, None, Execution("no detection", -1, 0.0, 0.0)
     grasp = np.asarray(detections.grasps[0], dtype=np.float64)
+    observation.probability = float(detections.probability[0])
     plan = plan_grasp(grasp, observation.heights_mm(), calibration, workspace)
     try:
         execution = execute_plan(workspace, plan, bodies, hold_s=config.hold_s, lift_mm=config.lift_mm,
@@ -547,7 +486,7 @@ def attempt_grasp(workspace: RobotWorkspace, calibration: cal.VisionToRobotMap, 
     return observation, grasp, plan, execution
 
 
-def run_trial(workspace: RobotWorkspace, calibration: cal.VisionToRobotMap, method: Method, object_name: str, *,
+def run_trial(workspace: RobotWorkspace, calibration: RobotCalibration, method: Method, object_name: str, *,
               seed: int, config: TrialConfig = TrialConfig(), repetition: int = 0) -> TrialResult:
     """One trial in ``workspace`` (arm parked, no other object): the arm's repeatability errors and the camera
     noise are reseeded from ``seed``, ``object_name`` is dropped at the pose drawn from ``seed``, and one
@@ -568,19 +507,30 @@ def run_trial(workspace: RobotWorkspace, calibration: cal.VisionToRobotMap, meth
         predicted_width_mm=math.nan if plan is None else plan.predicted_width_mm,
         robot_pose=(math.nan,) * 4 if plan is None else (plan.x_mm, plan.y_mm, plan.z_mm, plan.r_deg),
         tip_mm=math.nan if plan is None else plan.tip_mm, hold_time_s=execution.hold_time_s,
-        lift_rise_mm=execution.lift_rise_mm, object_pose=pose, crop_rgb=observation.rgb, frames=execution.frames)
+        lift_rise_mm=execution.lift_rise_mm, object_pose=pose, crop_rgb=observation.rgb, frames=execution.frames,
+        grasp_probability=observation.probability, input_arm_px=observation.input_arm_px(),
+        grasp_on_arm=False if grasp is None else observation.on_arm(grasp),
+        input_mm_per_px=input_mm_per_px(calibration, observation),
+        input_rgb=None if observation.view is None else observation.view.rgb, crop_depth=observation.depth)
+
+
+def input_mm_per_px(calibration: RobotCalibration, observation: TrialObservation) -> float:
+    """The detector input's scale (mm per input pixel) at the crop's centre."""
+    scale = 1.0 if observation.view is None else observation.view.scale
+    height, width = observation.depth.shape
+    return calibration.mm_per_px(np.array([(width - 1) / 2.0, (height - 1) / 2.0])) / scale
 
 
 def run_trials(methods: Sequence[Method], objects: Sequence[str] = NOVEL_OBJECT_ORDER,
                config: TrialConfig = TrialConfig(), progress: bool = True, *,
-               calibration: cal.VisionToRobotMap | None = None,
+               calibration: RobotCalibration | None = None,
                keep_images: bool = False) -> pd.DataFrame:
     """Every method on every object ``config.repetitions`` times; one row per trial
     (:meth:`TrialResult.as_row`), methods in the given order, then objects, then repetitions.
 
     The calibration is learned first (:func:`calibrate_setup`) unless given. Each trial runs in a fresh
     build of the set-up, so the frame is the same for the same ``config`` whatever the order.
-    ``keep_images`` adds ``crop_rgb`` and ``frames`` columns (objects).
+    ``keep_images`` adds ``crop_rgb``, ``input_rgb`` and ``frames`` columns (objects).
     """
     if not methods:
         raise ValueError("run_trials: expected at least one method")
@@ -605,7 +555,7 @@ def run_trials(methods: Sequence[Method], objects: Sequence[str] = NOVEL_OBJECT_
                         workspace.close()
                     row = result.as_row()
                     if keep_images:
-                        row |= {"crop_rgb": result.crop_rgb, "frames": result.frames}
+                        row |= {"crop_rgb": result.crop_rgb, "input_rgb": result.input_rgb, "frames": result.frames}
                     rows.append(row)
                     bar.update()
     return pd.DataFrame(rows)

@@ -20,8 +20,8 @@ from typing import Any
 from graspsr_lib import paths
 from graspsr_lib.common.locks import LockHeld
 from graspsr_lib.runner import notebooks as nbs
-from graspsr_lib.runner.commands import (add_detect_command, add_export_command, add_train_command,
-                                         add_upscale_command)
+from graspsr_lib.runner.commands import (add_calibrate_command, add_detect_command, add_export_command,
+                                         add_train_command, add_upscale_command)
 from graspsr_lib.runner.profiles import (Profile, available_profiles, check_profile, check_profile_name,
                                          load_profile, load_profile_file, parse_cli_value)
 
@@ -72,6 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(reproduce)
     add_upscale_command(sub)
     add_detect_command(sub)
+    add_calibrate_command(sub)
     add_export_command(sub)
     add_train_command(sub)
     data = sub.add_parser("data", help="build the embedded datasets explicitly")
@@ -296,6 +297,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         from graspsr_lib.grasp.detect import run_detect
 
         return run_detect(args)
+    if args.command == "calibrate":
+        from graspsr_lib.robot.calibrated_detect import run_calibrate
+
+        return run_calibrate(args)
     if args.command == "export":
         if args.what == "detector":
             from graspsr_lib.grasp.export import run_export_detector

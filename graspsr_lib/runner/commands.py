@@ -1,4 +1,4 @@
-"""The argument parsers of the ``detect`` and ``upscale`` subcommands (argparse code lives in ``runner/``).
+"""The argument parsers of the ``detect``, ``calibrate``, ``upscale``, ``export`` and ``train`` subcommands (argparse code lives in ``runner/``).
 
 They are defined here, without importing the detector or SR code (torch, OpenCV), so that ``graspsr
 --help`` starts fast; the CLI imports :func:`graspsr_lib.grasp.detect.run_detect` and
@@ -21,6 +21,11 @@ CHAIN_SCALES: tuple[int, ...] = (2, 4, 8)
 #: As ``graspsr_lib.common.onnx_runtime.BACKEND_CHOICES``: the runtimes ``--backend`` accepts.
 BACKEND_CHOICES: tuple[str, ...] = ("torch", "onnxruntime", "openvino", "auto")
 
+
+#: As ``graspsr_lib.robot.calibration_map.SERIALISABLE``: the maps ``calibrate`` can write.
+CALIBRATION_METHODS: tuple[str, ...] = ("lasso_affine", "ols_affine", "homography", "quadratic")
+#: As ``graspsr_lib.robot.detector_view.DEFAULT_MARGIN_MM``: the learned workspace's margin, mm.
+DETECT_MARGIN_MM = 50.0
 
 #: Environment variable giving ``--backend``'s default (``auto`` when unset); the test suite pins it to torch.
 BACKEND_ENV = "GRASPSR_BACKEND"
@@ -72,7 +77,42 @@ def add_detect_command(subparsers: argparse._SubParsersAction) -> argparse.Argum
                              f"from {DETECT_TRAINING_NOTEBOOK})")
     parser.add_argument("--top-k", type=positive_int, default=5, help="grasps kept after NMS (>= 1)")
     parser.add_argument("--out-dir", type=Path, default=None, help="where the JSON and PNG go (default: beside RGB)")
+    parser.add_argument("--intrinsics", default=None, metavar="FX,FY,CX,CY",
+                        help="camera intrinsics in pixels (integer coordinates at pixel centres): with DEPTH, each "
+                             "grasp is also given in the camera frame (metres, approach along the optical axis, "
+                             "width in mm)")
+    parser.add_argument("--calibration", type=Path, default=None, metavar="MAP",
+                        help="a vision-to-robot map written by `graspsr calibrate`: the detector sees the image "
+                             "as in the robot trials (masked outside the learned workspace) and each grasp is "
+                             "also given in robot coordinates (x, y, z, rotation, opening)")
+    parser.add_argument("--mm-per-px", type=float, default=None,
+                        help="with --calibration: resample the image so that one detector pixel spans this many "
+                             "mm (e.g. 1.9, the rendered training data's); default the camera's own scale")
+    parser.add_argument("--margin-mm", type=float, default=DETECT_MARGIN_MM,
+                        help=f"with --calibration: the learned workspace grown by this much is shown, the rest "
+                             f"masked (default {DETECT_MARGIN_MM:g})")
     add_backend_option(parser)
+    return parser
+
+
+def add_calibrate_command(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``calibrate SAMPLES.csv [--method M] [--table-z MM] [--folds K] [--out MAP]`` (run by
+    ``graspsr_lib.robot.calibrated_detect.run_calibrate``)."""
+    parser = subparsers.add_parser(
+        "calibrate", help="fit the vision-to-robot map (thesis Section 2.2.5) from your (pixel, robot) pairs",
+        description="Fit the learned vision-to-robot map of the thesis's Section 2.2.5 (LASSO affine by default) "
+                    "from your robot's (pixel, robot) samples, and write it as JSON with its k-fold held-out "
+                    "error and the learned workspace (the samples' bounding box). SAMPLES.csv needs columns "
+                    "u_px, v_px (pixels, integer at pixel centres) and x_mm, y_mm (robot frame).")
+    parser.add_argument("samples", type=Path, help="CSV of (pixel, robot) pairs: u_px, v_px, x_mm, y_mm")
+    parser.add_argument("--method", default="lasso_affine", choices=CALIBRATION_METHODS,
+                        help="the map (default lasso_affine, the thesis's)")
+    parser.add_argument("--table-z", type=float, default=None, metavar="MM",
+                        help="the table top's height in the robot frame (enables the grasp height z in detect)")
+    parser.add_argument("--folds", type=positive_int, default=5, help="folds of the held-out error (>= 1)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the folds")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="the map file (default <samples stem>_calibration.json beside SAMPLES.csv)")
     return parser
 
 
