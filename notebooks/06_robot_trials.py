@@ -18,17 +18,30 @@
 # with its 27.5 mm gripper, a RealSense-D435-like camera, the learned vision-to-robot calibration of
 # `02_calibration`, and six small novel objects (`graspsr_lib.robot.objects.NOVEL_OBJECTS`, never in any
 # training set). Each object is dropped at a random reachable pose `repetitions` times; the 360x360 workspace
-# crop goes to the method, its top grasp is mapped with the learned calibration, the gripper opens to its
-# maximum, closes, lifts, and the trial succeeds when the object is held for 3 s (`graspsr_lib.robot.trials`).
+# crop becomes the detector's input (below), the method's top grasp is mapped with the learned calibration, the
+# gripper opens to its maximum, closes, lifts, and the trial succeeds when the object is held for 3 s
+# (`graspsr_lib.robot.trials`).
+#
+# * **No robot in the input**: the camera sees the arm's fixed base. Every pixel whose learned-map robot
+#   position lies outside the learned workspace (the calibration placements' bounding box, grown by
+#   `workspace_margin_mm`) is replaced by the table's median colour and plane depth before any method sees the
+#   image (`graspsr_lib.robot.detector_view`); each trial records the arm pixels left in its input (0) and
+#   whether its grasp lies on the arm.
+# * **Scale**: by **resampling** (not by moving the camera: the calibration stays that of `02`): the matched-scale
+#   variant shows the detector the crop resampled about its centre to the rendered training data's 1.90 mm/px
+#   (the camera sees about 1.22 mm/px), padded to 360x360 with the same fill as the mask.
 #
 # * **Methods**: our reimplementations of Lenz et al. (sliding-window candidates ranked by a small learned
 #   classifier) and of Redmon et al.'s MultiGrasp (AlexNet-style grid regression), each first validated on
 #   the Cornell-format data; Ours(224) and Ours(360) (Darknet-19, offset, RGB) from `03`'s model cache, trained
 #   on the whole rendered dataset. Two reference rows frame the physics: a random grasp on the object's mask
 #   (floor) and an oracle executing the best physics-verified grasp (ceiling).
-# * **Table 2.2** with the thesis's values and 95% Wilson intervals; the failure breakdown; **Fig 2.9**
-#   (the candy: the multigrasp detections of the four methods on the same camera image, and the executed
-#   grasp); an image strip of one successful trial; **beyond the thesis**: cluttered heaps.
+# * **Table 2.2** with the thesis's values and 95% Wilson intervals (lower bounds in the table); the failure
+#   breakdown; **Fig 2.9** (the candy: the top-5 detections of the four methods with their probabilities on the
+#   same detector input, and the executed grasp); a trial strip seen by a side camera (approach, close, lift,
+#   hold); **beyond the thesis**: cluttered heaps.
+# * `graspsr calibrate SAMPLES.csv` and `graspsr detect --calibration MAP --intrinsics ...` run the same
+#   calibration, detector input and grasp planning on a user's own robot (`graspsr_lib.robot.calibrated_detect`).
 
 # %% tags=["parameters"]
 profile: str = "default"  # profile name (set by the runner)
@@ -37,19 +50,24 @@ data_dir: str = ""  # folder of real datasets (set by the runner; empty for data
 reference_dir: str = ""  # folder of real reference subsets (set by the runner; empty when absent)
 dry_run: bool = False  # one repetition, one object, the smoke dataset (set by the runner)
 seed: int = 0  # seed of the trials and of the Lenz and MultiGrasp training [>= 0]
-repetitions: int = 5  # trials per object and method (the thesis: 5) [>= 1]
+repetitions: int = 10  # trials per object and method (the thesis: 5) [>= 1]
 hold_s: float = 3.0  # the object must stay lifted this long, seconds [> 0]
 calibration_placements: int = 50  # automatic placements of the calibration (as in 02) [>= 1]
 require_03_models: bool = False  # fail naming the cache key when 03's detectors are absent (else train what 03 would)
 lenz_epochs: int = 8  # epochs of the Lenz classifier [>= 1]
 multigrasp_epochs: int = 6  # epochs of MultiGrasp [>= 1]
 multigrasp_width: float = 0.25  # channel multiplier of the MultiGrasp network [> 0]
-clutter_heaps: int = 1  # cluttered heaps per method (0: skip) [>= 0]
+variant: str = "matched_scale"  # the one declared variant of the primary protocol [one of: none, matched_scale]
+variant_mm_per_px: float = 0.0  # detector-input scale of the matched-scale variant, mm/px (0: the rendered training data's) [>= 0]
+workspace_margin_mm: float = 50.0  # the learned workspace grown by this much is shown, the rest masked, mm [>= 0]
+floor_limit_pct: float = 20.0  # above this random-grasp success the scene counts as too forgiving, % [0, 100]
+clutter_heaps: int = 5  # cluttered heaps per method (0: skip) [>= 0]
 clutter_objects: int = 4  # objects per heap [>= 1]
 threads: int = 2  # torch threads [>= 1]
 
 # %%
 import time
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
@@ -68,6 +86,7 @@ from graspsr_lib.grasp.training import load_images
 from graspsr_lib.report.run import open_run
 from graspsr_lib.report.thesis_numbers import thesis_table
 from graspsr_lib.robot import trials as tr
+from graspsr_lib.robot import trial_protocols as tp
 from graspsr_lib.robot.clutter_trials import clutter_summary, run_clutter_trial
 from graspsr_lib.robot.rendered_dataset import RenderedDatasetParams, build_rendered_dataset
 from graspsr_lib.robot.trial_figures import fig_2_9, trial_strip
@@ -78,15 +97,17 @@ run.set_seed(seed)
 torch.set_num_threads(threads)
 objects = list(tr.NOVEL_OBJECT_ORDER)
 if dry_run:
-    repetitions, calibration_placements = 1, 12
+    repetitions, calibration_placements = 1, 12  # one trial per object and method
     lenz_epochs, multigrasp_epochs, clutter_heaps, objects = 1, 1, 1, ["candy"]
 # Ours(224) and Ours(360) are 03's transfer detectors: their setup (data, training, precision, device) comes
 # from 03's parameters in this profile, and they are looked up in the model cache by the key 03 gives them.
 setup = DetectorSetup.from_parameters(notebook_parameters(TRAINING_NOTEBOOK, profile), dry_run=dry_run)
 rendered_dataset = setup.rendered_dataset
-config = tr.TrialConfig(repetitions=repetitions, hold_s=hold_s, seed=seed, calibration_placements=calibration_placements)
+protocols = tp.declared_protocols(variant, variant_mm_per_px=variant_mm_per_px, margin_mm=workspace_margin_mm)
+config = tr.TrialConfig(repetitions=repetitions, hold_s=hold_s, seed=seed, calibration_placements=calibration_placements,
+                        view=protocols[0].view)
 cache_root = paths.cache_dir()
-protocol = {"trial": config.as_dict(), "objects": objects,
+protocol = {"trial": config.as_dict(), "objects": objects, "protocols": [p.as_dict() for p in protocols],
             "success": f"object held above half the achieved lift for {hold_s} s after closing and lifting",
             "gripper": "opens to its maximum 27.5 mm (the thesis's known w); the predicted width is only reported",
             "calibration": f"affine LASSO map from {calibration_placements} automatic placements (as in 02), never "
@@ -136,6 +157,21 @@ run.write_table(validation_table, "baselines_on_cornell_format", caption=(
 validation_table
 
 # %% [markdown]
+# ## The declared protocols
+#
+# Named here, before any trial runs, and written as a table: the **primary** protocol is the thesis's (the
+# method's top-1 grasp, executed; the image at the camera's own scale, no rescaling), with the robot masked out
+# of the detector's input; at most one **variant** (`variant`), the same with the input resampled to the
+# training data's mm/px. The reference rows (random grasp on the mask, oracle) never see the detector input, so
+# they run in the primary protocol only.
+
+# %%
+protocol_table = tp.protocol_table(protocols)
+run.write_table(protocol_table, "protocols", caption="The declared protocols of the trials (written before the run)",
+                thesis_ref="Section 2.3.2", protocol=protocol)
+protocol_table
+
+# %% [markdown]
 # ## The trials (Table 2.2)
 
 # %%
@@ -149,62 +185,86 @@ thesis_names = {"Lenz (ours)": "Lenz*", "MultiGrasp (ours)": "Redmon*", "Ours(22
 references = tr.reference_methods(seed)
 tic = time.perf_counter()
 calibration = tr.calibrate_setup(config, progress=True)
-trials = tr.run_trials([*methods, *references], objects, config, calibration=calibration)
-trial_seconds = time.perf_counter() - tic
-print(f"{len(trials)} trials in {trial_seconds:.0f} s")
-table = tr.success_table(trials)
+calibration_seconds = time.perf_counter() - tic
+print(f"calibration: {calibration.n_samples} placements found, held-out error {calibration.held_out}, "
+      f"{calibration.mm_per_px(np.array([179.5, 179.5])):.3f} mm/px at the crop centre ({calibration_seconds:.0f} s)")
+runs = {}
+for declared in protocols:
+    tic = time.perf_counter()
+    chosen = [*methods, *references] if declared.primary else methods
+    runs[declared.name] = tr.run_trials(chosen, objects, replace(config, view=declared.view), calibration=calibration)
+    print(f"{declared.name}: {len(runs[declared.name])} trials in {time.perf_counter() - tic:.0f} s")
+trials = tp.label_trials(runs)
+timing = tp.trial_timing(runs)
+tp.check_no_arm_in_inputs(trials)
 thesis_22 = thesis_table("table_2_2")
-thesis_22["object"] = thesis_22["object"].str.replace(" ", "_").replace({"Average": "average"})
-named = table.assign(thesis_method=table["method"].map(thesis_names))
-table_22 = named.merge(thesis_22.rename(columns={"method": "thesis_method", "success_pct": "thesis_success_pct"}),
-                       on=["object", "thesis_method"], how="left")
-run.write_table(table_22, "table_2_2", caption=(
-    f"Table 2.2: grasp success per object ({repetitions} trials each) and method, % with 95% Wilson interval, beside "
-    "the thesis's values (random-on-mask floor and physics-verified oracle have no thesis value)"),
-    thesis_ref="Table 2.2", protocol={**protocol, "seconds_all_trials": trial_seconds,
-                                      "detector_backend": TRIAL_BACKEND})
-tr.success_matrix(table)
+tables = {name: tp.table_with_thesis(tr.success_table(rows), thesis_22, thesis_names) for name, rows in runs.items()}
+primary = protocols[0].name
+run.write_table(tables[primary], "table_2_2", caption=(
+    f"Table 2.2 (primary protocol: {protocols[0].description}): grasp success per object ({repetitions} trials each) "
+    "and method, % with its 95% Wilson interval (ci_low_pct is the lower bound), beside the thesis's values "
+    "(random-on-mask floor and physics-verified oracle have no thesis value)"),
+    thesis_ref="Table 2.2", protocol={**protocol, "protocol": protocols[0].as_dict(), "detector_backend": TRIAL_BACKEND,
+                                      "calibration_held_out": calibration.held_out, "timing": timing.to_dict("records")})
+for declared in protocols[1:]:
+    run.write_table(tables[declared.name], f"table_2_2_{declared.name}", caption=(
+        f"Table 2.2, variant {declared.name} ({declared.description}): success %, 95% Wilson interval, thesis values"),
+        thesis_ref="Table 2.2", protocol={**protocol, "protocol": declared.as_dict()})
+summary = tp.protocol_summary(tables)
+run.write_table(summary, "protocol_summary", caption=(
+    "Average success per protocol and method with the 95% Wilson interval and its lower bound, and whether the "
+    "thesis's ordering Ours(360) >= Ours(224) > MultiGrasp, Lenz holds in the measured rates"),
+    thesis_ref="Table 2.2", protocol=protocol)
+print(tp.ordering_sentence(summary))
+tr.success_matrix(tables[primary])
 
 # %%
-failures = tr.failure_breakdown(trials)
-run.write_table(failures, "failure_breakdown", caption="Failures per method: no detection, unreachable, missed, "
-                "slipped (counts over all trials)", thesis_ref="Section 2.4.2", protocol=protocol)
-averages = table[table["object"] == "average"].set_index("method")["success_pct"]
-floor, ceiling = float(averages[references[0].name]), float(averages[references[1].name])
-frame = pd.DataFrame([{"floor_random_on_mask_pct": floor, "ceiling_oracle_pct": ceiling,
-                       "lowest_thesis_method_pct": float(thesis_22[thesis_22["object"] == "average"]["success_pct"].min()),
-                       "verdict": ("forgiving: the random floor reaches the thesis's weakest method" if floor >= 33.0
-                                   else "not forgiving: the random floor stays below the thesis's weakest method (33%)")}])
+failures = pd.concat([tr.failure_breakdown(rows).assign(protocol=name) for name, rows in runs.items()],
+                     ignore_index=True)
+run.write_table(failures, "failure_breakdown", caption="Failures per protocol and method: no detection, unreachable, "
+                "missed, slipped (counts over all trials)", thesis_ref="Section 2.4.2", protocol=protocol)
+audit = tp.arm_audit(trials)
+run.write_table(audit, "arm_audit", caption=(
+    "The robot in the detector's input: arm pixels left in the inputs (simulator segmentation) and top-1 grasps "
+    "whose centre lies on the arm, per protocol and method"), thesis_ref="Section 2.3.2", protocol=protocol)
+run.write_table(timing, "trial_timing", caption="Wall time of the trials per protocol and method (s)",
+                protocol=protocol)
+frame = tp.physics_frame(tables[primary], references[0].name, references[1].name, thesis_22, limit_pct=floor_limit_pct)
 run.write_table(frame, "physics_frame", caption=(
-    "How forgiving the simulated physics is: the random-grasp floor and the physics-verified oracle ceiling "
-    "(average success %), against the thesis's weakest method"), thesis_ref="Table 2.2", protocol=protocol)
+    f"How forgiving the simulated physics is: the random-grasp floor and the physics-verified oracle ceiling "
+    f"(average success %, primary protocol, Wilson interval), against the {floor_limit_pct:g}% limit"),
+    thesis_ref="Table 2.2", protocol=protocol)
+print(frame["verdict"].iloc[0])
 failures
 
 # %% [markdown]
 # ## Fig 2.9: the candy, four methods on the same camera image
 #
 # Every method met the same candy pose in repetition 0 (trial seeds depend only on the object and the
-# repetition); the panels show each method's top 5 grasps after NMS and, thick, the grasp it executed.
+# repetition); the panels show the primary protocol's detector input (masked: no robot in view), each method's
+# top 5 grasps after NMS numbered with their probabilities and, thick, the grasp it executed.
 
 # %%
-candy = trials[(trials["object"] == "candy") & (trials["repetition"] == 0)].set_index("method")
-run.write_table(trials, "trials", caption="Every trial: method, object, repetition, outcome, grasp and robot pose",
-                protocol=protocol)
-fig = fig_2_9(candy, methods, config, "candy", 0)
+primary_trials = runs[primary]
+candy = primary_trials[(primary_trials["object"] == "candy") & (primary_trials["repetition"] == 0)].set_index("method")
+run.write_table(trials, "trials", caption=(
+    "Every trial: protocol, method, object, repetition, outcome, grasp (crop pixels) with its probability, robot "
+    "pose, arm pixels in the input"), protocol=protocol)
+fig = fig_2_9(candy, methods, config, calibration, "candy", 0)
 run.write_figure(fig, "fig_2_9", caption=(
-    "Fig 2.9: multigrasp detections (top 5 after NMS) of the four methods on the same robot-camera crop of the "
-    "candy, the executed top-1 grasp thick, with the trial's outcome"), thesis_ref="Fig 2.9", protocol=protocol,
-    sources=["robot_simulation"])
+    "Fig 2.9: multigrasp detections (top 5 after NMS, probabilities printed) of the four methods on the same "
+    "detector input of the candy (primary protocol, robot masked out), the executed top-1 grasp thick, with the "
+    "trial's outcome"), thesis_ref="Fig 2.9", protocol=protocol, sources=["robot_simulation"])
 
 # %%
-winner = trials[(trials["method"] == "Ours(360)") & trials["success"]]
+winner = primary_trials[(primary_trials["method"] == "Ours(360)") & primary_trials["success"]]
 if len(winner):
     first = winner.iloc[0]
     strip = trial_strip(methods[-1], first["object"], int(first["repetition"]), config, calibration)
     run.write_figure(strip, "trial_strip", caption=(
-        f"One successful Ours(360) trial ({first['object']}, repetition {int(first['repetition'])}): the crop with "
-        "the detected grasp, after closing, after lifting, at the end of the hold"), protocol=protocol,
-        sources=["robot_simulation"])
+        f"One successful Ours(360) trial ({first['object']}, repetition {int(first['repetition'])}, primary protocol): "
+        "the detector input with the executed grasp, then a side camera at the approach, after closing, after "
+        f"lifting and at the end of the {hold_s:g} s hold"), protocol=protocol, sources=["robot_simulation"])
 else:
     run.record_not_run("trial_strip", kind="figure", caption="Image strip of a successful Ours(360) trial",
                        reason="Ours(360) succeeded in no trial")
@@ -212,8 +272,9 @@ else:
 # %% [markdown]
 # ## Beyond the thesis: cluttered heaps
 #
-# Several novel objects dropped together; the method picks until the heap is empty or two attempts in a row
-# fail (the multigrasp detector's stated advantage is multi-object scenes).
+# Several novel objects dropped together (`clutter_heaps` heaps of `clutter_objects`, the same heaps for every
+# method); the method picks until the heap is empty or two attempts in a row fail (the multigrasp detector's
+# stated advantage is multi-object scenes). Primary protocol; picks and failure causes per heap.
 
 # %%
 if clutter_heaps > 0:
@@ -221,9 +282,13 @@ if clutter_heaps > 0:
                           for m in [*methods, *references] for heap in range(clutter_heaps)], ignore_index=True)
     clutter = clutter_summary(attempts)
     run.write_table(clutter, "clutter_trials", caption=(
-        f"Cluttered heaps of {clutter_objects} novel objects: picks per object and failures per method and heap "
+        f"Cluttered heaps of {clutter_objects} novel objects: picks and failures by cause per method and heap "
         "(stop when empty or after two failures in a row)"), protocol={**protocol, "heaps": clutter_heaps})
-    print(clutter.groupby("method", sort=False)[["picked_fraction", "failures"]].mean())
+    clutter_methods = tp.clutter_by_method(clutter)
+    run.write_table(clutter_methods, "clutter_by_method", caption=(
+        f"Cluttered heaps per method: heaps, picks of the {clutter_heaps * clutter_objects} objects, failures by cause"),
+        protocol={**protocol, "heaps": clutter_heaps})
+    print(clutter_methods)
 else:
     run.record_not_run("clutter_trials", kind="table", caption="Cluttered heaps", reason="clutter_heaps = 0")
 run.finish()

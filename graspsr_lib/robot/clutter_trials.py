@@ -118,7 +118,8 @@ def run_clutter_trial(method: Method, n_objects: int, *, seed: int, config: Tria
 
 def clutter_summary(attempts: pd.DataFrame) -> pd.DataFrame:
     """Per method and heap (seed): ``n_objects``, ``attempts``, ``picked``, ``failures`` (each kind counted),
-    ``picked_fraction`` (picks per object), ``success_per_attempt`` and ``cleared`` (nothing left)."""
+    ``picked_fraction`` (picks per object), ``success_per_attempt``, ``cleared`` (nothing left) and
+    ``failed_aimed_off_objects`` (failed attempts whose grasp centre lay on no object)."""
     missing = [c for c in ("method", "seed", "n_objects", "success", "failure", "remaining") if c not in attempts]
     if missing:
         raise ValueError(f"clutter_summary: attempts table lacks columns {missing}; expected run_clutter_trial rows")
@@ -130,5 +131,7 @@ def clutter_summary(attempts: pd.DataFrame) -> pd.DataFrame:
         rows.append({"method": method, "seed": seed, "n_objects": n, "attempts": len(heap), "picked": picked,
                      "failures": len(heap) - picked, "picked_fraction": picked / n,
                      "success_per_attempt": picked / len(heap), "cleared": int(heap["remaining"].iloc[-1]) == 0,
+                     "failed_aimed_off_objects": int(((~heap["success"]) & (heap["aimed_at"] == "")).sum())
+                     if "aimed_at" in heap else 0,
                      **{f"failures_{kind.replace(' ', '_')}": int(failures.get(kind, 0)) for kind in FAILURES}})
     return pd.DataFrame(rows)

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import copy
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Protocol, runtime_checkable
@@ -526,7 +527,8 @@ def run_trials(methods: Sequence[Method], objects: Sequence[str] = NOVEL_OBJECT_
                calibration: RobotCalibration | None = None,
                keep_images: bool = False) -> pd.DataFrame:
     """Every method on every object ``config.repetitions`` times; one row per trial
-    (:meth:`TrialResult.as_row`), methods in the given order, then objects, then repetitions.
+    (:meth:`TrialResult.as_row`, plus ``seconds``: the trial's wall time including the scene's build), methods
+    in the given order, then objects, then repetitions.
 
     The calibration is learned first (:func:`calibrate_setup`) unless given. Each trial runs in a fresh
     build of the set-up, so the frame is the same for the same ``config`` whatever the order.
@@ -547,13 +549,14 @@ def run_trials(methods: Sequence[Method], objects: Sequence[str] = NOVEL_OBJECT_
         for method in methods:
             for name in objects:
                 for repetition in range(config.repetitions):
+                    tic = time.perf_counter()
                     workspace = build_workspace(config.setup_seed(), config.workspace)
                     try:
                         result = run_trial(workspace, vision_map, method, name, config=config, repetition=repetition,
                                            seed=trial_seed(config.seed, name, repetition))
                     finally:
                         workspace.close()
-                    row = result.as_row()
+                    row = result.as_row() | {"seconds": time.perf_counter() - tic}
                     if keep_images:
                         row |= {"crop_rgb": result.crop_rgb, "input_rgb": result.input_rgb, "frames": result.frames}
                     rows.append(row)

@@ -31,9 +31,10 @@ notebooks:
   04_div2k_sr: {}  # the notebook's defaults: 3000 iterations per module, all cores, precision by the CPU
   05_ntire2018_tracks: {}
   06_robot_trials:
-    repetitions: 5
+    repetitions: 10  # 60 trials per method and protocol (issue 13)
     calibration_placements: 50
     lenz_epochs: 8
     multigrasp_epochs: 6
-    clutter_heaps: 1
+    variant: matched_scale
+    clutter_heaps: 5
     clutter_objects: 4
