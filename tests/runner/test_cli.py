@@ -64,6 +64,8 @@ def test_moved_parsers_keep_the_arguments_run_functions_read() -> None:
         (Path("x.png"), 4, 64, None, True, "default", None)
     det = cli.build_parser().parse_args(["detect", "a.png", "d.tiff", "--top-k", "3"])
     assert (det.rgb, det.depth, det.top_k, det.checkpoint, det.out_dir) == (Path("a.png"), Path("d.tiff"), 3, None, None)
+    cal = cli.build_parser().parse_args(["calibrate", "s.csv", "--table-z", "-139"])
+    assert (cal.samples, cal.method, cal.table_z, cal.folds, cal.out) == (Path("s.csv"), "lasso_affine", -139.0, 5, None)
 
 
 def test_the_parsers_constants_equal_the_librarys() -> None:
@@ -74,6 +76,10 @@ def test_the_parsers_constants_equal_the_librarys() -> None:
     assert commands.DEFAULT_CHECKPOINT_NAME == detect.DEFAULT_CHECKPOINT_NAME
     assert commands.DETECT_TRAINING_NOTEBOOK == detect.TRAINING_NOTEBOOK
     assert commands.DETECT_WINDOW_PX == crop.CROP_SIZE_PX
+    from graspsr_lib.robot import calibration_map, detector_view
+
+    assert commands.CALIBRATION_METHODS == calibration_map.SERIALISABLE
+    assert commands.DETECT_MARGIN_MM == detector_view.DEFAULT_MARGIN_MM
     assert not hasattr(detect, "add_detect_command") and not hasattr(upscale, "add_upscale_command")
 
 
