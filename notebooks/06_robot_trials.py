@@ -257,17 +257,24 @@ run.write_figure(fig, "fig_2_9", caption=(
     "trial's outcome"), thesis_ref="Fig 2.9", protocol=protocol, sources=["robot_simulation"])
 
 # %%
+# the first successful Ours(360) trial; the oracle's when Ours(360) succeeded in none (said in the caption)
+strip_method = next(m for m in methods if m.name == "Ours(360)")
 winner = primary_trials[(primary_trials["method"] == "Ours(360)") & primary_trials["success"]]
+if not len(winner):
+    strip_method = references[1]
+    winner = primary_trials[(primary_trials["method"] == strip_method.name) & primary_trials["success"]]
 if len(winner):
     first = winner.iloc[0]
-    strip = trial_strip(methods[-1], first["object"], int(first["repetition"]), config, calibration)
+    strip = trial_strip(strip_method, first["object"], int(first["repetition"]), config, calibration)
+    fallback = "" if strip_method.name == "Ours(360)" else " (Ours(360) succeeded in no trial: the oracle's)"
     run.write_figure(strip, "trial_strip", caption=(
-        f"One successful Ours(360) trial ({first['object']}, repetition {int(first['repetition'])}, primary protocol): "
-        "the detector input with the executed grasp, then a side camera at the approach, after closing, after "
-        f"lifting and at the end of the {hold_s:g} s hold"), protocol=protocol, sources=["robot_simulation"])
+        f"One successful {strip_method.name} trial{fallback} ({first['object']}, repetition "
+        f"{int(first['repetition'])}, primary protocol): the detector input with the executed grasp, then a side "
+        f"camera at the approach, after closing, after lifting and at the end of the {hold_s:g} s hold"),
+        protocol=protocol, sources=["robot_simulation"])
 else:
-    run.record_not_run("trial_strip", kind="figure", caption="Image strip of a successful Ours(360) trial",
-                       reason="Ours(360) succeeded in no trial")
+    run.record_not_run("trial_strip", kind="figure", caption="Image strip of a successful trial",
+                       reason="neither Ours(360) nor the oracle succeeded in any trial")
 
 # %% [markdown]
 # ## Beyond the thesis: cluttered heaps
