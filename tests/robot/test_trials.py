@@ -139,7 +139,7 @@ def test_trials_are_deterministic_by_seed(calibration):
     methods = [MaskAxisGrasp(), tr.RandomMaskGrasp(seed=3)]
     first = tr.run_trials(methods, ["candy", "L-wrench"], CONFIG, progress=False, calibration=calibration)
     again = tr.run_trials(methods, ["candy", "L-wrench"], CONFIG, progress=False, calibration=calibration)
-    pd.testing.assert_frame_equal(first, again)
+    pd.testing.assert_frame_equal(first.drop(columns="seconds"), again.drop(columns="seconds"))  # wall time varies
     assert list(first["method"]) == ["mask axis"] * 2 + ["random on mask"] * 2
     # every method meets the same object poses; another seed gives others
     assert first["object_x_mm"].iloc[0] == first["object_x_mm"].iloc[2]
