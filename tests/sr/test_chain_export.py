@@ -84,13 +84,19 @@ def test_an_exported_module_with_a_pickled_payload_is_refused_naming_the_file(ex
 
 @pytest.mark.skipif(not (REPO_RESULTS / "default" / "04_div2k_sr" / "embsr_weights" / "chains.json").is_file(),
                     reason="no committed EMBSR export")
-def test_the_committed_exports_still_load_with_the_warning(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_the_committed_exports_load_and_warn_exactly_when_stale(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The exported chains committed with results/default load from an empty cache; they warn (naming the
+    command that regenerates them) exactly when their keys are not today's code's (the stale path itself is
+    forced in test_an_upscaled_png_records_the_staleness_warnings)."""
     monkeypatch.setenv(paths.CACHE_DIR_ENV, str(tmp_path / "empty-cache"))
     monkeypatch.setattr(paths, "RESULTS_DIR", REPO_RESULTS)
-    with pytest.warns(upscale.StaleChainWarning):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         chain, record = upscale.load_trained_chain(8, profile="default")
     assert len(chain.modules) == 3 and record["source"].endswith("embsr_weights/chains.json")
-    assert record["warnings"] and all("graspsr run 04_div2k_sr --profile default" in w for w in record["warnings"])
+    stale = [w for w in caught if issubclass(w.category, upscale.StaleChainWarning)]
+    assert bool(stale) == bool(record["warnings"])
+    assert all("graspsr run 04_div2k_sr --profile default" in w for w in record["warnings"])
 
 
 def test_an_upscaled_png_records_the_staleness_warnings(exported: Path, tmp_path: Path) -> None:
