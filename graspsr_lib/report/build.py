@@ -13,9 +13,9 @@ from graspsr_lib.report.first_page import first_page
 from graspsr_lib.report.html import write_html
 from graspsr_lib.report.figure_list import figures_section
 from graspsr_lib.report.results import NotebookResults, load_profile
-from graspsr_lib.report.rules import collect_rules, data_texts, refer, refer_repeats, rules_section
+from graspsr_lib.report.rules import collect_rules, refer, rules_section
 from graspsr_lib.report.run import MANIFEST_FILE
-from graspsr_lib.report.sections import PROTOCOLS_NOTE, notebook_common, output_sections, protocol_section
+from graspsr_lib.report.sections import PROTOCOLS_NOTE, output_sections, protocol_section
 
 
 #: Tables and figures in the order the thesis presents them.
@@ -122,8 +122,7 @@ def report_markdown(profile: str, profile_dir: Path, notebook_order: list[str]) 
     ordered = [(_notebook_of(results, e), e) for e in collect_outputs(profile_dir, notebook_order)]
     body += ['<a id="outputs"></a>', "", "## Outputs in thesis order", ""]
     body += output_sections(ordered)
-    repeated = data_texts(results, {name: notebook_common(nb) for name, nb in results.items()})
-    lines.append(refer_repeats(refer("\n".join(body), rules), repeated))
+    lines.append(refer("\n".join(body), rules))
     return "\n".join(lines).rstrip() + "\n"
 
 

@@ -70,30 +70,6 @@ def refer(text: str, rules: list[Rule]) -> str:
     return text
 
 
-#: A notebook's data description at least this long is stated in full once, then linked.
-MIN_DATA_CHARS = 150
-
-
-def data_texts(results: dict[str, NotebookResults], common: dict[str, dict]) -> list[tuple[str, str]]:
-    """``[(text, link), ...]``: each notebook's long data description (its common protocol's ``data``, at
-    least :data:`MIN_DATA_CHARS` long) and a link to its protocol section (``#protocol-<notebook>``)."""
-    found = []
-    for name in results:
-        text = (common.get(name) or {}).get("data")
-        if isinstance(text, str) and len(text) >= MIN_DATA_CHARS:
-            found.append((text, f"the data of [{name}](#protocol-{name})"))
-    return found
-
-
-def refer_repeats(text: str, phrases: list[tuple[str, str]]) -> str:
-    """``text`` with every occurrence of each ``(phrase, link)`` after the first replaced by ``link``."""
-    for phrase, link in sorted(phrases, key=lambda p: len(p[0]), reverse=True):
-        head, sep, tail = text.partition(phrase)
-        if sep:
-            text = head + sep + tail.replace(phrase, link)
-    return text
-
-
 def rules_section(rules: list[Rule]) -> list[str]:
     """``## Rules``: each rule once, named as the report's links name it."""
     if not rules:

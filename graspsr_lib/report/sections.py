@@ -91,20 +91,45 @@ def _table_body(notebook: NotebookResults, entry: dict[str, Any], comparable: bo
     return lines
 
 
+#: A notebook's data description at least this long is stated in full in its protocol section only; its
+#: outputs link there (:func:`refer_to_data`).
+MIN_DATA_CHARS = 150
+
+
+def refer_to_data(text: str, notebook: NotebookResults, common: dict[str, Any]) -> str:
+    """``text`` with ``notebook``'s long data description (its common protocol's ``data``, printed whole in
+    its protocol section) replaced by a link to that section."""
+    data = common.get("data")
+    if not isinstance(data, str) or len(data) < MIN_DATA_CHARS:
+        return text
+    return text.replace(data, f"the data of [{notebook.notebook}](#{anchor(notebook.notebook)})")
+
+
+def _linked_name(notebook: NotebookResults, entry: dict[str, Any]) -> str:
+    """The output's name linked to its main file (the first CSV or PNG), or the bare name without one."""
+    main_file = next((f for f in entry.get("files", []) if f.endswith((".csv", ".png"))), None)
+    return f"[{entry['name']}]({notebook.notebook}/{main_file})" if main_file else entry["name"]
+
+
+def _verdicts(entry: dict[str, Any]) -> dict[str, Any]:
+    """The output's verdicts without the rule stored beside them (stated once in ``## Rules``)."""
+    return {k: v for k, v in (entry.get("verdicts") or {}).items() if not is_rule_key(k)}
+
+
 def output_section(notebook: NotebookResults, entry: dict[str, Any], common: dict[str, Any],
                    comparable: bool) -> list[str]:
     """One output's section (see the module docstring)."""
     ref = entry.get("thesis_ref") or "Beyond the thesis"
-    main_file = next((f for f in entry.get("files", []) if f.endswith((".csv", ".png"))), None)
-    title = f"[{entry['name']}]({notebook.notebook}/{main_file})" if main_file else entry["name"]
+    title = _linked_name(notebook, entry)
     lines = [f"### {ref}: {title}", "", f"*{entry['caption']}*", ""]
     if entry.get("not_run"):
-        return lines + [f"**Not run**: {entry['not_run']}", "", f"- Notebook: `{notebook.notebook}`", ""]
+        lines += [f"**Not run**: {entry['not_run']}", "", f"- Notebook: `{notebook.notebook}`"]
+        return [refer_to_data(line, notebook, common) for line in lines] + [""]
     if entry["kind"] == "table":
         lines += _table_body(notebook, entry, comparable)
     else:
         lines += [f"![{entry['name']}]({notebook.notebook}/{entry['name']}.png)", ""]
-    verdicts = {k: v for k, v in (entry.get("verdicts") or {}).items() if not is_rule_key(k)}
+    verdicts = _verdicts(entry)
     if verdicts and (entry.get("name") in CLAIM_OUTPUTS or entry.get("thesis_ref") in SR_REFS):
         lines.append(f"- Verdicts ({len(verdicts)}): in the [claims table](#claims)")
     else:
@@ -122,7 +147,7 @@ def output_section(notebook: NotebookResults, entry: dict[str, Any], common: dic
     own = entry.get("data_sources", [])
     if {s["name"] for s in own} != notebook_sources:
         lines.append("- Data: " + ", ".join(s["name"] for s in own) if own else "- Data: none")
-    return lines + [""]
+    return [refer_to_data(line, notebook, common) for line in lines] + [""]
 
 
 #: An output's protocol changes are cut after this many characters (whole in its ``.provenance.json``).
@@ -134,18 +159,19 @@ BEYOND_NOTE = ("Outputs the thesis has no table or figure for, one row each: the
                "the protocol of each is its notebook's (above) with what it changes in its `.provenance.json`.")
 
 
-def beyond_section(ordered: list[tuple[NotebookResults, dict[str, Any]]]) -> list[str]:
+def beyond_section(ordered: list[tuple[NotebookResults, dict[str, Any]]],
+                   commons: dict[str, dict[str, Any]] | None = None) -> list[str]:
     """``### Beyond the thesis``: one row per output without a thesis reference (linked file, caption,
     verdict count), then the verdicts of those that record any, as short bullets."""
     if not ordered:
         return []
     rows, verdict_lines = [], []
     for notebook, entry in ordered:
-        main_file = next((f for f in entry.get("files", []) if f.endswith((".csv", ".png"))), None)
         name = entry["name"]
-        link = f"[{name}]({notebook.notebook}/{main_file})" if main_file else name
-        verdicts = {k: v for k, v in (entry.get("verdicts") or {}).items() if not is_rule_key(k)}
-        what = entry.get("caption", "")
+        link = _linked_name(notebook, entry)
+        verdicts = _verdicts(entry)
+        common = commons.get(notebook.notebook, {}) if commons else {}
+        what = refer_to_data(entry.get("caption", ""), notebook, common)
         if len(what) > MAX_CAPTION:
             what = what[:MAX_CAPTION].rsplit(" ", 1)[0] + " ..."
         if entry.get("not_run"):
@@ -168,12 +194,12 @@ def output_sections(ordered: list[tuple[NotebookResults, dict[str, Any]]]) -> li
     comparisons = {}
     lines: list[str] = []
     beyond = [(notebook, entry) for notebook, entry in ordered if not entry.get("thesis_ref")]
-    for notebook, entry in ordered:
-        if not entry.get("thesis_ref"):
-            continue
+    for notebook, _ in ordered:
         if notebook.notebook not in commons:
             commons[notebook.notebook] = notebook_common(notebook)
             comparisons[notebook.notebook] = compare_budget(notebook, budgets.get(notebook.notebook, []))
-        comparable = is_comparable(entry, comparisons[notebook.notebook])
-        lines += output_section(notebook, entry, commons[notebook.notebook], comparable)
-    return lines + beyond_section(beyond)
+    for notebook, entry in ordered:
+        if entry.get("thesis_ref"):
+            comparable = is_comparable(entry, comparisons[notebook.notebook])
+            lines += output_section(notebook, entry, commons[notebook.notebook], comparable)
+    return lines + beyond_section(beyond, commons)

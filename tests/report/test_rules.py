@@ -9,8 +9,8 @@ import pandas as pd
 from graspsr_lib.report.claims import compact_evidence, paired_evidence
 from graspsr_lib.report.first_page import collapse_scales
 from graspsr_lib.report.results import NotebookResults
-from graspsr_lib.report.rules import collect_rules, data_texts, refer, refer_repeats, rules_section
-from graspsr_lib.report.sections import beyond_section
+from graspsr_lib.report.rules import collect_rules, refer, rules_section
+from graspsr_lib.report.sections import beyond_section, output_section, protocol_section
 
 NOISE = "'A beats B' is judged on the per-image paired differences d_i over the same images: holds when ..." * 2
 CONVERGENCE = "converged = validation PSNR gains less than 0.05 dB over the last quarter of the iterations, " * 2
@@ -36,15 +36,22 @@ def test_rules_are_collected_once_named_by_their_key_and_linked() -> None:
     assert section.count(NOISE.strip()) == 1 and '<a id="rules"></a>' in section
 
 
-def test_a_long_data_description_is_stated_once_then_linked() -> None:
+def test_a_long_data_description_is_stated_in_its_protocol_section_and_linked_from_its_outputs() -> None:
     data = "embedded photographs split by scene group (seed 0): train [...] evaluation [...] " * 3
-    results = {"04_div2k_sr": notebook("04_div2k_sr", [])}
-    phrases = data_texts(results, {"04_div2k_sr": {"data": data}})
-    assert phrases == [(data, "the data of [04_div2k_sr](#protocol-04_div2k_sr)")]
-    text = refer_repeats(f"- `data`: {data}\n*caption ({data})*\n[4] {data}", phrases)
-    assert text.count(data) == 1 and text.startswith(f"- `data`: {data}")
-    assert text.count("the data of [04_div2k_sr](#protocol-04_div2k_sr)") == 2
-    assert data_texts(results, {"04_div2k_sr": {"data": "short"}}) == []
+    entries = [{"name": "t", "kind": "figure", "files": ["t.png"], "caption": f"Mean PSNR on 5 images ({data})",
+                "protocol": {"data": data, "channel": "rgb"}},
+               {"name": "u", "kind": "figure", "files": ["u.png"], "caption": "Crops.", "protocol": {"data": data}}]
+    results = {name: NotebookResults(name, Path(name), {"outputs": entries}, {}) for name in ("04_div2k_sr", "05_x")}
+    for name, nb in results.items():  # two notebooks with the same data: each states it in its own section
+        protocol = "\n".join(protocol_section(nb))
+        assert protocol.count(f"- `data`: {data}") == 1
+        section = "\n".join(output_section(nb, entries[0], {"data": data}, comparable=False))
+        assert data not in section and f"the data of [{name}](#protocol-{name})" in section
+    beyond = "\n".join(beyond_section([(results["05_x"], entries[0])], {"05_x": {"data": data}}))
+    assert data not in beyond and "Mean PSNR on 5 images (the data of [05_x](#protocol-05_x))" in beyond
+    short = "\n".join(output_section(results["05_x"], {**entries[0], "caption": "x (short)"}, {"data": "short"},
+                                      comparable=False))
+    assert "x (short)" in short  # a short description stays in place
 
 
 def test_paired_evidence_is_shortened_and_its_thresholds_dropped() -> None:
