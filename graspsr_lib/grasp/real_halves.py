@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from graspsr_lib.common.proportions import wilson_interval
 from graspsr_lib.grasp.cornell import CornellDataset, load_cornell
 
 HALVES: tuple[str, ...] = ("tuning", "report")
@@ -49,20 +50,6 @@ def half_image_ids(dataset: CornellDataset | Path | str, half: str) -> list[int]
         raise ValueError(f"half_image_ids: half = {half!r}; expected one of {HALVES + ('all',)}")
     chosen = set(object_halves(data.object_ids.tolist())[half])
     return sorted(int(s.image_id) for s in data if s.object_id in chosen)
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval ``(low, high)`` of a proportion ``successes / n`` (95% at ``z = 1.96``);
-    ``(nan, nan)`` when ``n == 0``."""
-    if n < 0 or not 0 <= successes <= max(n, 0):
-        raise ValueError(f"wilson_interval: successes = {successes}, n = {n}; expected 0 <= successes <= n")
-    if n == 0:
-        return math.nan, math.nan
-    p = successes / n
-    denominator = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denominator
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denominator
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def proportion_record(successes: int, n: int) -> dict[str, float | int]:

@@ -2,30 +2,17 @@
 layout of Table 2.2, and the failure breakdown; from the rows of :func:`graspsr_lib.robot.trials.run_trials`."""
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import pandas as pd
 
+from graspsr_lib.common.proportions import wilson_interval
 from graspsr_lib.robot.objects import NOVEL_OBJECTS
 
 NOVEL_OBJECT_ORDER: tuple[str, ...] = tuple(NOVEL_OBJECTS)
 """Table 2.2's rows: toothbrush, candy, earphone cap, cable, styrofoam bowl, L-wrench."""
 FAILURES: tuple[str, ...] = ("no detection", "unreachable", "missed", "slipped")
 """The failure kinds of a trial, in the breakdown's column order."""
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion (fractions in [0, 1]); ``(nan, nan)`` when ``n = 0``."""
-    if n < 0 or not 0 <= successes <= max(n, 0):
-        raise ValueError(f"wilson_interval: successes = {successes}, n = {n}; expected 0 <= successes <= n")
-    if n == 0:
-        return math.nan, math.nan
-    phat = successes / n
-    denominator = 1.0 + z * z / n
-    centre = (phat + z * z / (2 * n)) / denominator
-    half = z * math.sqrt(phat * (1 - phat) / n + z * z / (4 * n * n)) / denominator
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def _check_trials(trials: pd.DataFrame, columns: Sequence[str]) -> None:
