@@ -8,12 +8,15 @@ from __future__ import annotations
 
 from typing import Any
 
-from graspsr_lib.report.claims import CLAIM_OUTPUTS, SR_REFS
+import pandas as pd
+
+from graspsr_lib.report.claims import CLAIM_OUTPUTS, SR_REFS, compact_evidence
 from graspsr_lib.report.budget import compare_budget, is_comparable, load_budgets
-from graspsr_lib.report.protocols import common_protocol, protocol_changes, protocol_lines, value_text
+from graspsr_lib.report.protocols import CUT_NOTE, common_protocol, protocol_changes, protocol_lines, value_text
 from graspsr_lib.report.readable import (beside_tables, linked, markdown, memory_of_thesis, paired_values,
                                          raw_log, success_grid)
 from graspsr_lib.report.results import NotebookResults
+from graspsr_lib.report.rules import is_rule_key
 from graspsr_lib.report.thesis_numbers import THESIS_TABLES
 
 
@@ -22,9 +25,16 @@ def anchor(name: str) -> str:
     return f"protocol-{name}"
 
 
-def _sources_text(sources: list[dict[str, Any]]) -> str:
+def _sources_text(sources: list[dict[str, Any]], stated: str | None = None) -> str:
+    """The data sources, one clause each; a note equal to ``stated`` (the protocol's ``data`` line, printed
+    below it) is referred to, not repeated."""
+    def note(source: dict[str, Any]) -> str:
+        if not source.get("note"):
+            return ""
+        return "; see `data` below" if source["note"] == stated else f"; {source['note']}"
+
     parts = [f"{s['name']} ({s['role']}, {s['kind']}, {s['n_files']} files"
-             + (f", `{s['root']}`" if s.get("root") else "") + (f"; {s['note']}" if s.get("note") else "") + ")"
+             + (f", `{s['root']}`" if s.get("root") else "") + note(s) + ")"
              for s in sources]
     return "; ".join(parts) if parts else "none recorded"
 
@@ -42,12 +52,12 @@ PROTOCOLS_NOTE = ("Each notebook's data and the protocol its outputs share; an o
 
 def protocol_section(notebook: NotebookResults) -> list[str]:
     """``### <notebook>``: its data sources and common protocol, stated once."""
+    common = notebook_common(notebook)
     lines = [f'<a id="{anchor(notebook.notebook)}"></a>', "", f"### {notebook.notebook}", "",
-             f"- Data: {_sources_text(notebook.manifest.get('data_sources', []))}",
+             f"- Data: {_sources_text(notebook.manifest.get('data_sources', []), common.get('data'))}",
              f"- Seeds: {value_text(notebook.manifest.get('seeds', {}))}",
              f"- Executed notebook: [`notebooks/{notebook.notebook}.ipynb`](notebooks/{notebook.notebook}.ipynb); "
              f"files: [`{notebook.notebook}/`]({notebook.notebook}/)", ""]
-    common = notebook_common(notebook)
     if common:
         lines += protocol_lines(common) + [""]
     return lines
@@ -81,48 +91,115 @@ def _table_body(notebook: NotebookResults, entry: dict[str, Any], comparable: bo
     return lines
 
 
+#: A notebook's data description at least this long is stated in full in its protocol section only; its
+#: outputs link there (:func:`refer_to_data`).
+MIN_DATA_CHARS = 150
+
+
+def refer_to_data(text: str, notebook: NotebookResults, common: dict[str, Any]) -> str:
+    """``text`` with ``notebook``'s long data description (its common protocol's ``data``, printed whole in
+    its protocol section) replaced by a link to that section."""
+    data = common.get("data")
+    if not isinstance(data, str) or len(data) < MIN_DATA_CHARS:
+        return text
+    return text.replace(data, f"the data of [{notebook.notebook}](#{anchor(notebook.notebook)})")
+
+
+def _linked_name(notebook: NotebookResults, entry: dict[str, Any]) -> str:
+    """The output's name linked to its main file (the first CSV or PNG), or the bare name without one."""
+    main_file = next((f for f in entry.get("files", []) if f.endswith((".csv", ".png"))), None)
+    return f"[{entry['name']}]({notebook.notebook}/{main_file})" if main_file else entry["name"]
+
+
+def _verdicts(entry: dict[str, Any]) -> dict[str, Any]:
+    """The output's verdicts without the rule stored beside them (stated once in ``## Rules``)."""
+    return {k: v for k, v in (entry.get("verdicts") or {}).items() if not is_rule_key(k)}
+
+
 def output_section(notebook: NotebookResults, entry: dict[str, Any], common: dict[str, Any],
                    comparable: bool) -> list[str]:
     """One output's section (see the module docstring)."""
     ref = entry.get("thesis_ref") or "Beyond the thesis"
-    main_file = next((f for f in entry.get("files", []) if f.endswith((".csv", ".png"))), None)
-    title = f"[{entry['name']}]({notebook.notebook}/{main_file})" if main_file else entry["name"]
+    title = _linked_name(notebook, entry)
     lines = [f"### {ref}: {title}", "", f"*{entry['caption']}*", ""]
     if entry.get("not_run"):
-        return lines + [f"**Not run**: {entry['not_run']}", "", f"- Notebook: `{notebook.notebook}`", ""]
+        lines += [f"**Not run**: {entry['not_run']}", "", f"- Notebook: `{notebook.notebook}`"]
+        return [refer_to_data(line, notebook, common) for line in lines] + [""]
     if entry["kind"] == "table":
         lines += _table_body(notebook, entry, comparable)
     else:
         lines += [f"![{entry['name']}]({notebook.notebook}/{entry['name']}.png)", ""]
-    verdicts = entry.get("verdicts") or {}
+    verdicts = _verdicts(entry)
     if verdicts and (entry.get("name") in CLAIM_OUTPUTS or entry.get("thesis_ref") in SR_REFS):
         lines.append(f"- Verdicts ({len(verdicts)}): in the [claims table](#claims)")
     else:
-        lines += [f"- **{claim}**: {verdict}" for claim, verdict in verdicts.items()]
+        lines += [f"- **{claim}**: {compact_evidence(str(verdict))}" for claim, verdict in verdicts.items()]
     changes = protocol_changes(entry.get("protocol") or {}, common)
     protocol_link = f"[{notebook.notebook}](#{anchor(notebook.notebook)})"
     if changes:
-        lines.append(f"- Protocol: as {protocol_link}, with: " + "; ".join(
-            line.removeprefix("- ") for line in protocol_lines(changes)))
+        line = f"- Protocol: as {protocol_link}, with: " + "; ".join(
+            item.removeprefix("- ") for item in protocol_lines(changes))
+        lines.append(line if len(line) <= MAX_CHANGES_LINE
+                     else line[:MAX_CHANGES_LINE].rsplit("; ", 1)[0] + CUT_NOTE)
     elif entry.get("protocol"):
         lines.append(f"- Protocol: as {protocol_link}")
     notebook_sources = {s["name"] for s in notebook.manifest.get("data_sources", [])}
     own = entry.get("data_sources", [])
     if {s["name"] for s in own} != notebook_sources:
         lines.append("- Data: " + ", ".join(s["name"] for s in own) if own else "- Data: none")
-    return lines + [""]
+    return [refer_to_data(line, notebook, common) for line in lines] + [""]
+
+
+#: An output's protocol changes are cut after this many characters (whole in its ``.provenance.json``).
+MAX_CHANGES_LINE = 600
+#: Captions in the beyond-the-thesis table are cut after this many characters (whole in the manifest).
+MAX_CAPTION = 120
+
+BEYOND_NOTE = ("Outputs the thesis has no table or figure for, one row each: the heading links the CSV or PNG; "
+               "the protocol of each is its notebook's (above) with what it changes in its `.provenance.json`.")
+
+
+def beyond_section(ordered: list[tuple[NotebookResults, dict[str, Any]]],
+                   commons: dict[str, dict[str, Any]] | None = None) -> list[str]:
+    """``### Beyond the thesis``: one row per output without a thesis reference (linked file, caption,
+    verdict count), then the verdicts of those that record any, as short bullets."""
+    if not ordered:
+        return []
+    rows, verdict_lines = [], []
+    for notebook, entry in ordered:
+        name = entry["name"]
+        link = _linked_name(notebook, entry)
+        verdicts = _verdicts(entry)
+        common = commons.get(notebook.notebook, {}) if commons else {}
+        what = refer_to_data(entry.get("caption", ""), notebook, common)
+        if len(what) > MAX_CAPTION:
+            what = what[:MAX_CAPTION].rsplit(" ", 1)[0] + " ..."
+        if entry.get("not_run"):
+            what = f"**not run**: {entry['not_run']} ({what})" if what else f"**not run**: {entry['not_run']}"
+        rows.append({"output": link, "what": what,
+                     "verdicts": len(verdicts) or ""})
+        if verdicts:
+            verdict_lines += [f"- **{name}**:"] + [f"  - {claim}: {compact_evidence(str(verdict))}"
+                                                   for claim, verdict in verdicts.items()]
+    lines = ['<a id="beyond"></a>', "", "### Beyond the thesis", "", BEYOND_NOTE, "",
+             markdown(pd.DataFrame(rows), notes=False), ""]
+    return lines + (["Their verdicts:", ""] + verdict_lines + [""] if verdict_lines else [])
 
 
 def output_sections(ordered: list[tuple[NotebookResults, dict[str, Any]]]) -> list[str]:
-    """The sections of ``ordered`` (notebook, manifest entry) pairs, in that order."""
+    """The sections of ``ordered`` (notebook, manifest entry) pairs, in that order: one section per output
+    with a thesis reference, then :func:`beyond_section` for the others."""
     budgets = load_budgets()
     commons = {}
     comparisons = {}
     lines: list[str] = []
-    for notebook, entry in ordered:
+    beyond = [(notebook, entry) for notebook, entry in ordered if not entry.get("thesis_ref")]
+    for notebook, _ in ordered:
         if notebook.notebook not in commons:
             commons[notebook.notebook] = notebook_common(notebook)
             comparisons[notebook.notebook] = compare_budget(notebook, budgets.get(notebook.notebook, []))
-        comparable = is_comparable(entry, comparisons[notebook.notebook])
-        lines += output_section(notebook, entry, commons[notebook.notebook], comparable)
-    return lines
+    for notebook, entry in ordered:
+        if entry.get("thesis_ref"):
+            comparable = is_comparable(entry, comparisons[notebook.notebook])
+            lines += output_section(notebook, entry, commons[notebook.notebook], comparable)
+    return lines + beyond_section(beyond, commons)

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 import pybullet as p
 
-from graspsr_lib.robot import calibration as cal
+from graspsr_lib.robot.calibration_map import RobotCalibration
 from graspsr_lib.robot.objects import load_novel_object
 from graspsr_lib.robot.trials import (FAILURES, NOVEL_OBJECT_ORDER, Method, TrialConfig, attempt_grasp, calibrate_setup,
                                       check_object_name, method_name, release_and_park, settle)
@@ -53,7 +53,7 @@ def drop_heap(workspace: RobotWorkspace, names: Sequence[str], rng: np.random.Ge
 
 
 def run_clutter_trial(method: Method, n_objects: int, *, seed: int, config: TrialConfig = TrialConfig(),
-                      calibration: cal.VisionToRobotMap | None = None, objects: Sequence[str] | None = None,
+                      calibration: RobotCalibration | None = None, objects: Sequence[str] | None = None,
                       max_attempts: int | None = None, spread_mm: float = 50.0) -> pd.DataFrame:
     """Pick a heap of ``n_objects`` novel objects until none is left or two attempts in a row fail (or
     ``max_attempts``, default ``2 n_objects + 2``). ``objects`` defaults to the novel objects drawn without
@@ -118,7 +118,8 @@ def run_clutter_trial(method: Method, n_objects: int, *, seed: int, config: Tria
 
 def clutter_summary(attempts: pd.DataFrame) -> pd.DataFrame:
     """Per method and heap (seed): ``n_objects``, ``attempts``, ``picked``, ``failures`` (each kind counted),
-    ``picked_fraction`` (picks per object), ``success_per_attempt`` and ``cleared`` (nothing left)."""
+    ``picked_fraction`` (picks per object), ``success_per_attempt``, ``cleared`` (nothing left) and
+    ``failed_aimed_off_objects`` (failed attempts whose grasp centre lay on no object)."""
     missing = [c for c in ("method", "seed", "n_objects", "success", "failure", "remaining") if c not in attempts]
     if missing:
         raise ValueError(f"clutter_summary: attempts table lacks columns {missing}; expected run_clutter_trial rows")
@@ -130,5 +131,7 @@ def clutter_summary(attempts: pd.DataFrame) -> pd.DataFrame:
         rows.append({"method": method, "seed": seed, "n_objects": n, "attempts": len(heap), "picked": picked,
                      "failures": len(heap) - picked, "picked_fraction": picked / n,
                      "success_per_attempt": picked / len(heap), "cleared": int(heap["remaining"].iloc[-1]) == 0,
+                     "failed_aimed_off_objects": int(((~heap["success"]) & (heap["aimed_at"] == "")).sum())
+                     if "aimed_at" in heap else 0,
                      **{f"failures_{kind.replace(' ', '_')}": int(failures.get(kind, 0)) for kind in FAILURES}})
     return pd.DataFrame(rows)

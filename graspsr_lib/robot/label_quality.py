@@ -26,7 +26,8 @@ import pandas as pd
 import pybullet as p
 
 from graspsr_lib.grasp.cornell import load_cornell, opening_widths_px
-from graspsr_lib.robot import camera, labeller, objects, scene
+from graspsr_lib.grasp.real_halves import proportion_record
+from graspsr_lib.robot import camera, dataset_objects, labeller, scene
 from graspsr_lib.robot.rendered_dataset import read_manifest, read_scenes
 
 QUALITY_SEED_TAG = 2
@@ -104,8 +105,8 @@ def _check_image(sample, record: dict, gripper, config, quality: QualityParams) 
     try:
         scene.add_table(client, size=(1.6, 1.6))
         handle = labeller.load_gripper(client, gripper)
-        obj = objects.PoolObject(**{k: tuple(v) if isinstance(v, list) else v for k, v in record["object"].items()})
-        body = objects.load_pool_object(client, obj, record["position"], record["orientation"])
+        obj = dataset_objects.object_from_record(record["object"])
+        body = dataset_objects.load_dataset_object(client, obj, record["position"], record["orientation"])
         spec = camera.spec_from_dict(record["camera"])
         frame = camera.render(client, spec)
         hmap = labeller.height_map(spec, frame, body)
@@ -142,7 +143,8 @@ def label_quality(
     Keys: ``images``, ``positives``, ``negatives``, ``positive_hold_rate``, ``negative_hold_rate``,
     ``negatives_crossing_mask``, ``positives_per_image``, ``negatives_per_image``, ``check_seconds_per_image``,
     ``build_seconds_per_image_one_core`` (from the manifest), ``bars``, ``passes`` (bar name -> bool),
-    ``quality`` (the perturbation), ``reasons`` (outcome counts per kind).
+    ``quality`` (the perturbation), ``reasons`` (outcome counts per kind), ``hold_intervals`` (per kind the
+    re-executions held out of those run, with the Wilson 95% interval, :func:`real_halves.proportion_record`).
     """
     quality = quality or QualityParams()
     rows = reexecute_labels(root, quality=quality, image_ids=image_ids)
@@ -166,6 +168,8 @@ def label_quality(
                     "seed_tag": QUALITY_SEED_TAG},
         "reasons": {kind: rows[rows.kind == kind].reason.value_counts().to_dict() for kind in ("positive", "negative")},
         "bars": dict(BARS),
+        "hold_intervals": {kind: proportion_record(int(part.success.sum()), len(part))
+                           for kind, part in (("positive", pos), ("negative", neg))},
     }
     figures["passes"] = {
         "positive_hold_rate_min": figures["positive_hold_rate"] >= BARS["positive_hold_rate_min"],
