@@ -194,6 +194,22 @@ class ResNet50(nn.Module):
         return fine, self.layer4(fine)
 
 
+def he_initialise(module: nn.Module) -> int:
+    """He (Kaiming) normal initialisation of every convolution in ``module``: weights ``N(0, 2 / fan_in)``, biases 0;
+    returns how many were set. For AlexNet, which has no batch norm: PyTorch's default (uniform, gain
+    ``1 / sqrt(3)`` of He's) shrinks the signal's variance about 3-6 times at each ReLU layer, so its features at
+    initialisation were near zero (see :mod:`graspsr_lib.grasp.initialisation`). ImageNet weights, when given,
+    replace these afterwards."""
+    count = 0
+    for m in module.modules():
+        if isinstance(m, nn.Conv2d):
+            nn.init.kaiming_normal_(m.weight, mode="fan_in", nonlinearity="relu")
+            if m.bias is not None:
+                nn.init.zeros_(m.bias)
+            count += 1
+    return count
+
+
 class AlexNet(nn.Module):
     """torchvision's AlexNet ``features`` (same names and parameters), padded for a ceil(H / 32) grid.
 
@@ -220,6 +236,7 @@ class AlexNet(nn.Module):
         )
         self.fine_channels = 0
         self.out_channels = c4
+        he_initialise(self.features)
 
     def forward(self, x: torch.Tensor) -> tuple[None, torch.Tensor]:
         return None, self.features(x)

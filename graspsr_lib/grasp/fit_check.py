@@ -67,12 +67,28 @@ def bar_images(n: int, *, seed: int = 0) -> list[LoadedImage]:
     return out
 
 
+def step_learning_rate(step: int, steps: int, learning_rate: float, warmup_fraction: float = 0.1) -> float:
+    """Learning rate of Adam step ``step`` (0-based) of ``steps``: :meth:`TrainConfig.learning_rate_at` with
+    steps for epochs and ``round(warmup_fraction * steps)`` warm-up steps (at least 1)."""
+    if not 0.0 <= warmup_fraction < 1.0:
+        raise ValueError(f"warmup_fraction: expected in [0, 1), got {warmup_fraction}")
+    schedule = TrainConfig(epochs=steps, learning_rate=learning_rate, bf16=False,
+                           warmup_epochs=max(1, int(round(warmup_fraction * steps))))
+    return schedule.learning_rate_at(step)
+
+
 def fit_images(spec: DetectorSpec, images: Sequence[LoadedImage], *, steps: int, learning_rate: float = 2e-3,
                batch_size: int = 8, check_every: int = 25, target: float = 95.0, seed: int = 0,
-               threshold: float = 0.25) -> FitResult:
+               threshold: float = 0.25, warmup_fraction: float = 0.1) -> FitResult:
     """Train ``spec`` (seeded by ``seed``) on ``images`` for at most ``steps`` Adam steps and stop at the first
     check (every ``check_every`` steps, and after the last) where the top-1 accuracy (%) on the same images
-    at Jaccard ``threshold`` reaches ``target``. fp32, contiguous layout, CPU."""
+    at Jaccard ``threshold`` reaches ``target``. fp32, contiguous layout, CPU.
+
+    The learning rate follows the training's own schedule (:meth:`TrainConfig.learning_rate_at`) with the
+    step budget in place of the epochs: linear warm-up over the first ``warmup_fraction`` of the steps, then
+    cosine from ``learning_rate`` to 5% of it at the last step (:func:`step_learning_rate`). At a constant
+    2e-3, AlexNet 224 no offset reached 93.75% at step 275 and fell back to 62.5% at step 300 (it oscillates);
+    the decay that every Table 2.1 training has is what lets it settle."""
     if steps < 1 or check_every < 1 or batch_size < 1:
         raise ValueError(f"steps={steps}, check_every={check_every}, batch_size={batch_size}: expected >= 1")
     samples = [s for s in evaluation_samples(images, spec.input_size) if s.scorable]
@@ -87,6 +103,8 @@ def fit_images(spec: DetectorSpec, images: Sequence[LoadedImage], *, steps: int,
     size = min(batch_size, len(samples))
     for step in range(1, steps + 1):
         model.train()
+        for group in optimizer.param_groups:
+            group["lr"] = step_learning_rate(step - 1, steps, learning_rate, warmup_fraction)
         chosen = rng.choice(len(samples), size=size, replace=False)
         train_step(model, optimizer, [samples[int(i)] for i in chosen], spec.channels, config, device="cpu")
         if step % check_every == 0 or step == steps:

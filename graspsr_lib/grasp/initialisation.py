@@ -19,6 +19,14 @@ trunk's afterwards; the output layer is always fresh):
   :data:`NO_OFFSET_PRIOR_CELLS` (the middle thesis anchor), with weights small enough
   (:data:`OUTPUT_WEIGHT_GAIN`) that every slot starts there; with the offset the bias of ``t_x .. t_h`` stays
   0 (cell centre, anchor size).
+* **AlexNet's features started near zero** (both AlexNet rows). AlexNet has no batch norm, and PyTorch's
+  default convolution initialisation (uniform with a third of He's variance) shrinks the signal at every ReLU
+  layer: conv5's RMS at initialisation was 0.030 for a uniform [0, 1] input at 128 px. With the prior output
+  layer alone, the fit check (:mod:`~graspsr_lib.grasp.fit_check`) of AlexNet 224 no offset hovered at 0-12%
+  for 150 steps, reached 93.75% at step 275 and fell back to 62.5% at step 300 (constant learning rate
+  2e-3). Remedy (:func:`graspsr_lib.grasp.backbones.he_initialise`): He normal initialisation of AlexNet's
+  convolutions (RMS 0.2 or more); the same row then fits the 16 images in 75 steps and AlexNet 360 offset in
+  100 (width 0.125, fp32, one thread).
 * **The grasp probability started at 0.5 in every slot**, so the no-object term (about 1000 empty slots per
   image at 360) made up about 85% of the first losses (246 of 289 for Darknet-19 360). Its bias starts at
   ``logit(`` :data:`PRIOR_PROBABILITY` ``)`` (RetinaNet's prior) for every backbone.

@@ -72,3 +72,17 @@ def test_prior_probability_bias_is_its_logit() -> None:
     assert math.isclose(float(torch.sigmoid(layer.bias[4])), PRIOR_PROBABILITY, rel_tol=1e-5)
     assert np.allclose(layer.bias[:4].detach().numpy(), [0.5, 0.5, *NO_OFFSET_PRIOR_CELLS])
     assert float(layer.bias[5:].abs().max()) == 0.0
+
+
+def test_alexnet_features_keep_the_signal_at_initialisation() -> None:
+    """He initialisation: AlexNet's conv5 features at initialisation keep an RMS of the order of the input's
+    (PyTorch's default left 0.026 at 128 px, so the 224 no-offset row needed all 300 steps of the fit check
+    and oscillated, against 75 with He's). Pinned: RMS >= 0.2 for a uniform [0, 1] input."""
+    from graspsr_lib.grasp.backbones import AlexNet
+
+    torch.manual_seed(0)
+    trunk = AlexNet(width_mult=0.25).eval()
+    with torch.no_grad():
+        _, features = trunk(_inputs(128))
+    rms = float(features.pow(2).mean().sqrt())
+    assert rms >= 0.2, f"AlexNet conv5 RMS at initialisation {rms:.3f}: the signal shrank through the ReLU layers"
