@@ -1,0 +1,114 @@
+"""The ways back from a low-resolution camera to the detector's 360x360 input, and what each costs.
+
+A :class:`FrontEnd` maps a uint8 low-resolution image ``(360 / s, 360 / s, 3)`` to uint8 ``(360, 360, 3)``:
+MATLAB bicubic (the reference every row is judged against), or a trained SR network or chain of Chapter III
+(EDSR, EDSR-PP, EMBSR with or without the 8-variant self-ensemble), either as 04 trained it on the photographs
+or trained on rendered Cornell-format scenes (:mod:`.rendered_sr`). Its cost is measured here
+(:func:`cost_ms_per_frame`: median wall time per frame on this CPU).
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from graspsr_lib.sr.embsr import Chain, bicubic_upscale, run_chain, run_module
+from graspsr_lib.sr.training import TrainedModule
+from graspsr_lib.sr.verdicts import convergence_problem
+
+BICUBIC = "Bicubic"
+"""The name of the reference front end."""
+PHOTOGRAPHS, RENDERED, NONE = "photographs (04)", "rendered scenes", "-"
+"""Where a front end's networks were trained (``NONE``: no network)."""
+
+
+@dataclass(frozen=True)
+class FrontEnd:
+    """``name`` (e.g. ``EMBSR+``), ``trained_on`` (:data:`PHOTOGRAPHS`, :data:`RENDERED` or :data:`NONE`),
+    ``scale``, the ``upscale`` function (uint8 ``(h, w, 3)`` -> uint8 ``(s h, s w, 3)``), the ``modules`` it runs
+    and whether it ``self_ensemble``\\ s."""
+
+    name: str
+    trained_on: str
+    scale: int
+    upscale: Callable[[np.ndarray], np.ndarray]
+    modules: tuple[TrainedModule, ...] = ()
+    self_ensemble: bool = False
+
+    @property
+    def label(self) -> str:
+        """``name`` with where it was trained, e.g. ``EDSR (rendered scenes)``; ``Bicubic`` alone."""
+        return self.name if self.trained_on == NONE else f"{self.name} ({self.trained_on})"
+
+    def restore(self, lr: np.ndarray) -> np.ndarray:
+        """The front end on one uint8 image; ``ValueError`` naming it when the output is not ``s`` times larger."""
+        out = self.upscale(lr)
+        expected = (lr.shape[0] * self.scale, lr.shape[1] * self.scale, 3)
+        if out.shape != expected or out.dtype != np.uint8:
+            raise ValueError(f"{self.label} made {out.shape} {out.dtype} from {lr.shape}; expected uint8 {expected}")
+        return out
+
+    def convergence_problems(self) -> list[str]:
+        """Why a verdict on this front end is not testable (modules whose validation PSNR had not converged)."""
+        return list(dict.fromkeys(p for m in self.modules if (p := convergence_problem(m))))
+
+
+def bicubic_front_end(scale: int) -> FrontEnd:
+    """MATLAB bicubic x ``scale``, rounded to 8 bit."""
+    return FrontEnd(BICUBIC, NONE, scale, lambda lr: bicubic_upscale(lr, scale))
+
+
+def module_front_end(name: str, trained_on: str, module: TrainedModule, *, self_ensemble: bool, tile: int,
+                     overlap: int) -> FrontEnd:
+    """One trained network (EDSR, or an EDSR-PP module) as a front end at its own scale."""
+    def upscale(lr: np.ndarray) -> np.ndarray:
+        return run_module(module, lr, self_ensemble=self_ensemble, tile=tile, overlap=overlap)
+
+    return FrontEnd(name, trained_on, module.config.scale, upscale, (module,), self_ensemble)
+
+
+def chain_front_end(name: str, trained_on: str, chain: Chain, *, tile: int, overlap: int) -> FrontEnd:
+    """An EMBSR chain (8-bit between modules) as a front end."""
+    def upscale(lr: np.ndarray) -> np.ndarray:
+        return run_chain(chain, lr, tile=tile, overlap=overlap)
+
+    return FrontEnd(name, trained_on, chain.scale, upscale, tuple(m for _, m in chain.modules), chain.self_ensemble)
+
+
+def sr_front_ends(modules: Mapping[str, TrainedModule], trained_on: str, scale: int, *, tile: int,
+                  overlap: int) -> list[FrontEnd]:
+    """The SR rows at ``scale`` (2 or 4) from ``modules`` = ``{"edsr_x2", "edsr_x4", "sr2to1", "sr4to2"}``:
+    EDSR and EDSR+ (self-ensembled); EDSR-PP (the x2 module, one pass; at x4 the chain of two EDSR-PP modules
+    is EMBSR); EMBSR without and with the self-ensemble (EMBSR+). ``KeyError`` naming a missing module."""
+    missing = [n for n in (f"edsr_x{scale}", "sr2to1", "sr4to2") if n not in modules]
+    if missing:
+        raise KeyError(f"front ends at x{scale} ({trained_on}): missing modules {missing}; have {sorted(modules)}")
+    edsr = modules[f"edsr_x{scale}"]
+    ends = [module_front_end("EDSR", trained_on, edsr, self_ensemble=False, tile=tile, overlap=overlap),
+            module_front_end("EDSR+", trained_on, edsr, self_ensemble=True, tile=tile, overlap=overlap)]
+    if scale == 2:
+        ends.append(module_front_end("EDSR-PP", trained_on, modules["sr2to1"], self_ensemble=False, tile=tile,
+                                     overlap=overlap))
+    steps = (("sr2to1", modules["sr2to1"]),) if scale == 2 else (("sr4to2", modules["sr4to2"]),
+                                                                 ("sr2to1", modules["sr2to1"]))
+    for name, ensemble in (("EMBSR", False), ("EMBSR+", True)):
+        ends.append(chain_front_end(name, trained_on, Chain(f"EMBSR x{scale}", steps, ensemble), tile=tile,
+                                    overlap=overlap))
+    return ends
+
+
+def cost_ms_per_frame(front_end: FrontEnd, lr_side_px: int, *, repeats: int = 3, seed: int = 0) -> float:
+    """Median wall time (ms) of ``front_end`` on one random uint8 ``(lr_side_px, lr_side_px, 3)`` frame over
+    ``repeats`` timed runs after one warm-up (this CPU, the torch threads set by the caller)."""
+    if repeats < 1:
+        raise ValueError(f"cost_ms_per_frame: repeats = {repeats}; expected >= 1")
+    frame = np.random.default_rng(seed).integers(0, 256, size=(lr_side_px, lr_side_px, 3), dtype=np.uint8)
+    front_end.restore(frame)
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        front_end.restore(frame)
+        times.append(1000.0 * (time.perf_counter() - start))
+    return float(np.median(times))

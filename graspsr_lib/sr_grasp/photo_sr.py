@@ -1,0 +1,85 @@
+"""The SR modules of ``04_div2k_sr`` (Chapter III, trained on the photographs), found by their cache keys.
+
+04 builds its :class:`~graspsr_lib.sr.experiments.SRSettings` and :class:`~graspsr_lib.sr.experiments.SRData`
+from its parameters; :func:`settings_from_parameters` and :func:`photo_data` do the same from 04's parameters
+in the profile (:func:`graspsr_lib.runner.profiles.notebook_parameters`), so the modules asked for here have
+the keys 04 gives them: reused when 04 ran, else trained exactly as 04 would (and then reused by 04). Only
+the modules the x2 and x4 front ends need are asked for: EDSR x2 and x4, and EMBSR's EDSR-PP modules
+``sr2to1`` and ``sr4to2``.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from graspsr_lib.sr import experiments as sx
+from graspsr_lib.sr.embsr import TRACK1_MULTIPLE, TRACK1_STEPS, step_fingerprint, step_pairs
+from graspsr_lib.sr.training import TrainedModule, cached_module
+
+SR_NOTEBOOK = "04_div2k_sr"
+"""The notebook whose parameters decide the photograph-trained modules."""
+SETTINGS_PARAMETERS: tuple[str, ...] = (
+    "seed", "sr_blocks", "sr_width", "sr_res_scale", "pyramid_variant", "bicubic_residual", "dn_blocks", "dn_width",
+    "dncnn_depth", "dncnn_width", "vdsr_depth", "vdsr_width", "srcnn_channels", "batch_size", "patch", "iterations",
+    "lr", "lr_step_fraction", "lr_decay", "fine_tune_iterations", "fine_tune_lr", "precision", "channels_last",
+    "n_validation_images", "validate_every", "srcnn_lr", "x8_patch", "keep_best", "threads",
+    "sequential_retraining", "self_ensemble", "edsr_budget", "single_networks_at_x8", "tile", "overlap",
+)
+"""The parameters of :data:`SR_NOTEBOOK` that decide its settings (all of them must be given)."""
+DATA_PARAMETERS: tuple[str, ...] = ("seed", "n_train_images", "n_eval_images", "n_validation_images", "grey_training")
+"""The parameters of :data:`SR_NOTEBOOK` that decide its data."""
+MODULE_NAMES: tuple[str, ...] = ("edsr_x2", "edsr_x4", "sr2to1", "sr4to2")
+"""The modules the front ends use."""
+
+
+def _require(parameters: Mapping[str, Any], names: tuple[str, ...]) -> None:
+    missing = [n for n in names if n not in parameters]
+    if missing:
+        raise KeyError(f"{SR_NOTEBOOK} parameters: missing {missing}; expected all of {list(names)}")
+
+
+def settings_from_parameters(parameters: Mapping[str, Any]) -> sx.SRSettings:
+    """04's settings from its parameter values (the construction of the notebook's first cell)."""
+    _require(parameters, SETTINGS_PARAMETERS)
+    p = parameters
+    return sx.SRSettings(
+        sr_blocks=p["sr_blocks"], sr_width=p["sr_width"], sr_res_scale=p["sr_res_scale"],
+        pyramid_variant=p["pyramid_variant"], bicubic_residual=p["bicubic_residual"], dn_blocks=p["dn_blocks"],
+        dn_width=p["dn_width"], dncnn_depth=p["dncnn_depth"], dncnn_width=p["dncnn_width"],
+        vdsr_depth=p["vdsr_depth"], vdsr_width=p["vdsr_width"], srcnn_channels=tuple(p["srcnn_channels"]),
+        batch_size=p["batch_size"], patch=p["patch"], iterations=p["iterations"], lr=p["lr"],
+        lr_step_fraction=p["lr_step_fraction"], lr_decay=p["lr_decay"],
+        fine_tune_iterations=p["fine_tune_iterations"], fine_tune_lr=p["fine_tune_lr"],
+        bf16=sx.training_bf16(p["precision"]), channels_last=p["channels_last"],
+        validation_images=p["n_validation_images"], validate_every=p["validate_every"], srcnn_lr=p["srcnn_lr"],
+        x8_patch=p["x8_patch"], keep_best=p["keep_best"], threads=p["threads"] or None, seed=p["seed"],
+        sequential_retraining=p["sequential_retraining"], self_ensemble=p["self_ensemble"],
+        edsr_budget=p["edsr_budget"], single_networks_at_x8=p["single_networks_at_x8"], tile=p["tile"],
+        overlap=p["overlap"])
+
+
+def photo_data(parameters: Mapping[str, Any], data_dir: Path | None) -> sx.SRData:
+    """04's training and evaluation photographs (:func:`graspsr_lib.sr.experiments.load_sr_data`)."""
+    _require(parameters, DATA_PARAMETERS)
+    p = parameters
+    return sx.load_sr_data(data_dir, n_train=p["n_train_images"], n_eval=p["n_eval_images"], seed=p["seed"],
+                           n_validation=p["n_validation_images"], grey_training=p["grey_training"])
+
+
+def photo_modules(data: sx.SRData, settings: sx.SRSettings, cache_root: Path, *, device: str = "cpu",
+                  progress: bool = True) -> dict[str, TrainedModule]:
+    """:data:`MODULE_NAMES` under the keys 04 gives them (``cache_root``: 04's ``<cache>/sr_modules``)."""
+    common: dict[str, Any] = {"cache_root": cache_root, "progress": progress, "device": device}
+    modules = {f"edsr_x{s}": sx.train_single_network("edsr", s, data, settings, **common) for s in (2, 4)}
+    config = settings.embsr_config()
+    for name in ("sr2to1", "sr4to2"):
+        step = TRACK1_STEPS[name]
+
+        def build(step: tuple[int, int] = step) -> list:
+            return step_pairs(data.train, step, patch=config.sr_module.patch, multiple=TRACK1_MULTIPLE,
+                              rounding=config.rounding)[0]
+
+        fingerprint = step_fingerprint(data.train, step, multiple=TRACK1_MULTIPLE, rounding=config.rounding)
+        modules[name] = cached_module(config.sr_module, build, fingerprint, **common)
+    return modules
