@@ -39,3 +39,7 @@ notebooks:
     variant: matched_scale
     clutter_heaps: 5
     clutter_objects: 4
+  07_sr_for_grasping:  # reuses 03's detectors and 04's modules; trains 4 low-resolution detectors and 4 SR modules
+    ensemble_images: 40
+    rendered_sr_iterations: 1500
+    robot_repetitions: 5

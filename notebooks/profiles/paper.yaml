@@ -83,3 +83,10 @@ notebooks:
     multigrasp_width: 1.0
     clutter_heaps: 10
     clutter_objects: 5
+  07_sr_for_grasping:
+    ensemble_images: 0
+    rendered_sr_iterations: 300000
+    rendered_validation_images: 10
+    cost_repeats: 10
+    robot_repetitions: 20
+    robot_calibration_placements: 100

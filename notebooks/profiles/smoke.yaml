@@ -65,3 +65,11 @@ notebooks:
     multigrasp_epochs: 1
     clutter_heaps: 1
     clutter_objects: 2
+  07_sr_for_grasping:
+    max_test_images: 6
+    ensemble_images: 3
+    rendered_sr_iterations: 20
+    rendered_validation_images: 1
+    cost_repeats: 1
+    robot_repetitions: 1
+    robot_calibration_placements: 12
