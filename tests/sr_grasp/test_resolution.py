@@ -1,0 +1,99 @@
+"""evaluate_dataset: every row on the same images (self-ensembled rows on the declared subset), bicubic as the
+reference, non-converged networks -> not testable; and the conclusion follows the verdicts."""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from graspsr_lib.grasp.crop import CropWindow, CroppedSample
+from graspsr_lib.grasp.detector import build_detector
+from graspsr_lib.sr_grasp import cameras as cm
+from graspsr_lib.sr_grasp import front_ends as fe
+from graspsr_lib.sr_grasp import resolution as rs
+from graspsr_lib.sr_grasp import tables as tb
+from graspsr_lib.sr_grasp import verdicts as vd
+
+
+def _samples(n: int) -> list[CroppedSample]:
+    rng = np.random.default_rng(0)
+    box = np.array([[[160, 170], [200, 170], [200, 190], [160, 190]]], float)
+    return [CroppedSample(CropWindow(140, 60), rng.integers(0, 256, (360, 360, 3), dtype=np.uint8),
+                          np.ones((360, 360), np.float32), box, np.zeros((0, 4, 2)), 0, 0) for _ in range(n)]
+
+
+def _nearest(scale: int):
+    return lambda lr: np.repeat(np.repeat(lr, scale, axis=0), scale, axis=1)
+
+
+def _unconverged() -> SimpleNamespace:
+    return SimpleNamespace(convergence=SimpleNamespace(converged=False, final_db=20.0, gain_db=0.5, rule="r"),
+                           config=SimpleNamespace(network="edsr", scale=4), fingerprint="f" * 16)
+
+
+@pytest.fixture(scope="module")
+def result() -> rs.DatasetResult:
+    torch.manual_seed(0)
+    detector = build_detector("darknet19", input_size=360, width_mult=0.125, offset=True, channels="rgb").eval()
+    low = build_detector("darknet19", input_size=90, width_mult=0.125, offset=True, channels="rgb").eval()
+    ids = [11, 12, 13, 14, 15]
+    ends = {4: [fe.bicubic_front_end(4),
+                fe.FrontEnd("Nearest", fe.RENDERED, 4, _nearest(4)),
+                fe.FrontEnd("Nearest+", fe.RENDERED, 4, _nearest(4), self_ensemble=True),
+                fe.FrontEnd("Stuck", fe.PHOTOGRAPHS, 4, _nearest(4), modules=(_unconverged(),))]}
+    setup = rs.DatasetSetup("rendered", detector, _samples(5), ids, [cm.camera_named("x1"), cm.camera_named("x4")],
+                            ends, {4: rs.LowresDetector(low, 4, False, "still learning")}, ["25", "35"],
+                            rs.ensemble_subset(ids, 2, seed=0))
+    return rs.evaluate_dataset(setup)
+
+
+def test_every_row_is_scored_and_the_self_ensemble_only_on_the_subset(result: rs.DatasetResult) -> None:
+    out = result.outcomes
+    subset = set(rs.ensemble_subset([11, 12, 13, 14, 15], 2, seed=0))
+    assert len(subset) == 2
+    for row in (fe.BICUBIC, "Nearest", "Stuck", rs.LOWRES_ROW):
+        assert sorted(out[(out["camera"] == "x4") & (out["row"] == row)]["image_id"]) == [11, 12, 13, 14, 15]
+    assert set(out[out["row"] == "Nearest+"]["image_id"]) == subset
+    assert list(out[out["camera"] == "x1"]["row"].unique()) == [rs.HIGH_RESOLUTION]
+
+
+def test_reference_and_untestable_rows(result: rs.DatasetResult) -> None:
+    table = result.table.set_index("row")
+    assert table.loc[fe.BICUBIC, "verdict_25"] == "reference"
+    assert table.loc["Stuck", "verdict_25"] == vd.NOT_TESTABLE and "had not converged" in table.loc["Stuck", "untestable_reason"]
+    assert table.loc[rs.LOWRES_ROW, "verdict_35"] == vd.NOT_TESTABLE
+    assert table.loc["Nearest+", "images"] == "ensemble subset"
+    assert table.loc["Nearest", "verdict_25"] in (vd.HELPS, vd.NOT_RESOLVED)
+
+
+def test_wide_table_has_every_camera_and_threshold(result: rs.DatasetResult) -> None:
+    wide = tb.resolution_table(result.table, ["x1", "x4"], ["25", "35"])
+    assert {"x1_25", "x1_35", "x4_25", "x4_35", "x4_25_verdict", "sr_ms_x4"} <= set(wide.columns)
+    assert len(wide) == len(result.table)
+
+
+def test_ensemble_subset_is_fixed_and_declared() -> None:
+    ids = list(range(100))
+    first = rs.ensemble_subset(ids, 10, seed=3)
+    assert first == rs.ensemble_subset(ids, 10, seed=3) and len(first) == 10 and set(first) <= set(ids)
+    assert rs.ensemble_subset(ids, 0, seed=3) == ids
+
+
+def _long(verdicts: dict[tuple[str, str], str]) -> pd.DataFrame:
+    return pd.DataFrame([{"dataset": d, "camera": "x4", "row": "EDSR", "trained_on": fe.RENDERED, "images": "all",
+                          "acc_25": 50.0, "verdict_25": v} for (d, _), v in verdicts.items()]
+                        + [{"dataset": d, "camera": "x4", "row": fe.BICUBIC, "trained_on": fe.NONE, "images": "all",
+                            "acc_25": 40.0, "verdict_25": "reference"} for d in ("rendered", "real")])
+
+
+def test_conclusion_follows_the_verdicts() -> None:
+    assert tb.conclusion(_long({("rendered", "a"): vd.HELPS, ("real", "a"): vd.HELPS})).startswith("SR helps at")
+    assert tb.conclusion(_long({("rendered", "a"): vd.HELPS, ("real", "a"): vd.NOT_RESOLVED})).startswith(
+        "SR helps only in some conditions")
+    assert tb.conclusion(_long({("rendered", "a"): vd.NOT_RESOLVED, ("real", "a"): vd.NOT_TESTABLE})).startswith(
+        "SR did not measurably help")
+    assert tb.conclusion(_long({("rendered", "a"): vd.NOT_TESTABLE, ("real", "a"): vd.NOT_TESTABLE})).startswith(
+        "No conclusion at this budget")
