@@ -207,7 +207,7 @@ rendered_ids = [i.image_id for i in test_images]
 real_samples = evaluation_samples(real_images, cm.CROP_SIZE_PX)
 real_ids = [i.image_id for i in real_images]
 training_whole = list(images.values())
-judge_rows, lowres = [], {"rendered": {}, "real": {}}
+judge_rows, lowres, detector_problem = [], {"rendered": {}, "real": {}}, {}
 for dataset, detector360, lows, samples, ids, train_for_trivial, tests in (
         ("rendered", ours_fold, lowres_fold, rendered_samples, rendered_ids, train_images, test_images),
         ("real", ours_transfer, lowres_whole, real_samples, real_ids, training_whole, real_images)):
@@ -218,6 +218,8 @@ for dataset, detector360, lows, samples, ids, train_for_trivial, tests in (
         camera = cm.CAMERAS[0] if scale == 1 else cm.camera_named(f"x{scale}")
         score = reports.detector_test_score(trained.model, samples, ids, camera, seed=seed, bf16=bf16)
         judged = dt.judged(trained, score, train_for_trivial, tests)
+        if scale == 1 and not judged.convergence.converged:
+            detector_problem[dataset] = f"Ours(360) did not converge ({judged.convergence.reason})"
         if scale > 1:
             lowres[dataset][scale] = rs.LowresDetector(trained.model, scale, judged.convergence.converged,
                                                        judged.convergence.reason)
@@ -241,7 +243,8 @@ for dataset, detector360, samples, ids in (("rendered", ours_fold, rendered_samp
     result = rs.evaluate_dataset(rs.DatasetSetup(
         name=dataset, detector=detector360.model, samples=samples, image_ids=ids, cameras=cm.CAMERAS,
         front_ends=front_ends, lowres=lowres[dataset], thresholds=THRESHOLDS,
-        ensemble_ids=rs.ensemble_subset(ids, ensemble_images, seed=seed), costs_ms=costs, seed=seed, bf16=bf16))
+        ensemble_ids=rs.ensemble_subset(ids, ensemble_images, seed=seed), costs_ms=costs, seed=seed, bf16=bf16,
+        detector_problem=detector_problem.get(dataset, "")))
     results.append(result)
 long = pd.concat([r.table for r in results], ignore_index=True)
 per_image = pd.concat([r.outcomes for r in results], ignore_index=True)

@@ -7,7 +7,8 @@ reference images):
 * for every low-resolution camera (``x2``, ``x4``, ``low-cost``): every front end of the camera's scale,
   its restoration fed to the 360 detector, and the detector trained at the camera's resolution (row
   :data:`LOWRES_ROW`) on the camera's image itself;
-* each row against bicubic (same camera, same images) by :mod:`.verdicts`, at every threshold asked for;
+* each row against bicubic (same camera, same images) by :mod:`.verdicts`, at every threshold asked for (a
+  front-end row is not testable when the 360 detector or one of its SR modules did not converge);
   self-ensembled rows run only on the declared fixed subset of images (:func:`ensemble_subset`) and are
   paired with bicubic on those images.
 
@@ -60,7 +61,8 @@ class DatasetSetup:
     """What :func:`evaluate_dataset` scores on one dataset: its ``name``, the 360 ``detector``, the 360
     ``samples`` with their ``image_ids``, the ``cameras``, the ``front_ends`` per scale, the ``lowres``
     detectors per scale, the columns ``thresholds`` (e.g. ``["25", "35"]``), the ``ensemble_ids`` and
-    ``costs_ms`` per (front-end label, scale)."""
+    ``costs_ms`` per (front-end label, scale); ``detector_problem``: why the 360 detector did not converge
+    (empty when it did): then no front-end row is testable."""
 
     name: str
     detector: GraspDetector
@@ -74,6 +76,7 @@ class DatasetSetup:
     costs_ms: Mapping[tuple[str, int], float] = field(default_factory=dict)
     seed: int = 0
     bf16: bool = False
+    detector_problem: str = ""
 
 
 class DatasetResult(NamedTuple):
@@ -139,7 +142,7 @@ def evaluate_dataset(setup: DatasetSetup) -> DatasetResult:
                                                    bf16=setup.bf16), camera, end.name, end.trained_on)
             if end.name == BICUBIC:
                 reference = outcome
-            problems = end.convergence_problems()
+            problems = [p for p in (setup.detector_problem,) if p] + end.convergence_problems()
             lines.append(_line(setup, camera, end.name, end.trained_on, outcome, reference,
                                testable=not problems, reason="; ".join(problems),
                                cost_ms=setup.costs_ms.get((end.label, camera.scale), np.nan),

@@ -69,6 +69,18 @@ def test_reference_and_untestable_rows(result: rs.DatasetResult) -> None:
     assert table.loc["Nearest", "verdict_25"] in (vd.HELPS, vd.NOT_RESOLVED)
 
 
+def test_an_unconverged_360_detector_makes_every_row_untestable() -> None:
+    torch.manual_seed(0)
+    detector = build_detector("darknet19", input_size=360, width_mult=0.125, offset=True, channels="rgb").eval()
+    ends = {4: [fe.bicubic_front_end(4), fe.FrontEnd("Nearest", fe.RENDERED, 4, _nearest(4))]}
+    setup = rs.DatasetSetup("real", detector, _samples(2), [1, 2], [cm.camera_named("x4")], ends, {}, ["25"], [1, 2],
+                            detector_problem="Ours(360) did not converge (1 epochs)")
+    table = rs.evaluate_dataset(setup).table.set_index("row")
+    assert table.loc["Nearest", "verdict_25"] == vd.NOT_TESTABLE
+    assert "Ours(360) did not converge" in table.loc["Nearest", "untestable_reason"]
+    assert tb.conclusion(rs.evaluate_dataset(setup).table).startswith("No conclusion at this budget")
+
+
 def test_wide_table_has_every_camera_and_threshold(result: rs.DatasetResult) -> None:
     wide = tb.resolution_table(result.table, ["x1", "x4"], ["25", "35"])
     assert {"x1_25", "x1_35", "x4_25", "x4_35", "x4_25_verdict", "sr_ms_x4"} <= set(wide.columns)
