@@ -259,7 +259,7 @@ run.write_table(table, "grasp_accuracy_vs_resolution", caption=(
     protocol=protocol, verdicts=verdicts, sources=["rendered", "sr_train"])
 run.write_table(long, "resolution_comparisons", caption=(
     "Every comparison of the table: accuracy, bicubic on the same images, gain (points), discordant images, "
-    "McNemar's p and the verdict, per dataset, camera, row and threshold"), protocol=protocol, verdicts=verdicts)
+    "McNemar's p and the verdict, per dataset, camera, row and threshold"), protocol=protocol)
 run.write_table(per_image, "resolution_outcomes", caption=(
     "Per test image: scorable and whether the top-1 grasp is correct at each Jaccard threshold, per dataset, "
     "camera and row (the paired outcomes of the verdicts)"), protocol=protocol)
