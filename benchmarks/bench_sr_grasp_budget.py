@@ -71,7 +71,9 @@ def main() -> None:
     # per image: every front end twice (photographs, rendered) under x2, x4 and low-cost (the x4 rows again), the
     # 360 detector after each, the low-resolution detector per camera; self-ensembled rows only on the subset
     repeat = {2: 1, 4: 2}
-    plain = [(s, e) for s in ends for e in ends[s] if not e.self_ensemble]
+    shared: set[tuple[int, Any]] = set()  # EMBSR x2 shares EDSR-PP's function and is scored once
+    plain = [(s, e) for s in ends for e in ends[s] if not e.self_ensemble
+             and not ((s, e.upscale) in shared or shared.add((s, e.upscale)))]
     ensembled = [(s, e) for s in ends for e in ends[s] if e.self_ensemble]
     full = sum(repeat[s] * (1 if e.name == fe.BICUBIC else 2) * (median[f"{e.name} x{s}"] + median["detector 360 px"])
                for s, e in plain)

@@ -42,9 +42,9 @@ reference_dir: str = ""  # folder of real reference subsets (set by the runner; 
 dry_run: bool = False  # one SR iteration, few test images, one trial per method (set by the runner)
 seed: int = 0  # seed of the low-cost camera, the ensemble subset, the SR patches and the trials [>= 0]
 fold: int = 0  # object-wise fold of 03's cross-validation whose test fold is scored [>= 0]
-max_test_images: int = 0  # test images per dataset (0: all) [>= 0]
-ensemble_images: int = 40  # declared fixed subset of test images of the self-ensembled rows (0: all) [>= 0]
-rendered_sr_iterations: int = 1500  # iterations of each SR module trained on rendered scenes [>= 1]
+max_test_images: int = 60  # test images per dataset, the first of the fold or reference set (0: all) [>= 0]
+ensemble_images: int = 10  # declared fixed subset of test images of the self-ensembled rows (0: all) [>= 0]
+rendered_sr_iterations: int = 1000  # iterations of each SR module trained on rendered scenes [>= 1]
 rendered_validation_images: int = 4  # validation images of the fold held apart for the rendered SR modules [>= 1]
 cost_repeats: int = 3  # timed frames per front end and scale (after one warm-up) [>= 1]
 require_models: bool = False  # fail naming the cache key when 03's detectors are absent (else train what 03 would)

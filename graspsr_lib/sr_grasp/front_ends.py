@@ -81,18 +81,23 @@ def sr_front_ends(modules: Mapping[str, TrainedModule], trained_on: str, scale: 
                   overlap: int) -> list[FrontEnd]:
     """The SR rows at ``scale`` (2 or 4) from ``modules`` = ``{"edsr_x2", "edsr_x4", "sr2to1", "sr4to2"}``:
     EDSR and EDSR+ (self-ensembled); EDSR-PP (the x2 module, one pass; at x4 the chain of two EDSR-PP modules
-    is EMBSR); EMBSR without and with the self-ensemble (EMBSR+). ``KeyError`` naming a missing module."""
+    is EMBSR); EMBSR without and with the self-ensemble (EMBSR+). At x2 EMBSR is the EDSR-PP module itself and
+    shares its ``upscale`` function (:func:`graspsr_lib.sr_grasp.resolution.evaluate_dataset` scores it once).
+    ``KeyError`` naming a missing module."""
     missing = [n for n in (f"edsr_x{scale}", "sr2to1", "sr4to2") if n not in modules]
     if missing:
         raise KeyError(f"front ends at x{scale} ({trained_on}): missing modules {missing}; have {sorted(modules)}")
     edsr = modules[f"edsr_x{scale}"]
     ends = [module_front_end("EDSR", trained_on, edsr, self_ensemble=False, tile=tile, overlap=overlap),
             module_front_end("EDSR+", trained_on, edsr, self_ensemble=True, tile=tile, overlap=overlap)]
-    if scale == 2:
-        ends.append(module_front_end("EDSR-PP", trained_on, modules["sr2to1"], self_ensemble=False, tile=tile,
-                                     overlap=overlap))
-    steps = (("sr2to1", modules["sr2to1"]),) if scale == 2 else (("sr4to2", modules["sr4to2"]),
-                                                                 ("sr2to1", modules["sr2to1"]))
+    if scale == 2:  # EMBSR x2 is one EDSR-PP module: the same front end (one function, scored once)
+        edsr_pp = module_front_end("EDSR-PP", trained_on, modules["sr2to1"], self_ensemble=False, tile=tile,
+                                   overlap=overlap)
+        embsr = FrontEnd("EMBSR", trained_on, 2, edsr_pp.upscale, edsr_pp.modules, False)
+        ends += [edsr_pp, embsr, chain_front_end("EMBSR+", trained_on, Chain("EMBSR x2", (("sr2to1", modules["sr2to1"]),),
+                                                                              True), tile=tile, overlap=overlap)]
+        return ends
+    steps = (("sr4to2", modules["sr4to2"]), ("sr2to1", modules["sr2to1"]))
     for name, ensemble in (("EMBSR", False), ("EMBSR+", True)):
         ends.append(chain_front_end(name, trained_on, Chain(f"EMBSR x{scale}", steps, ensemble), tile=tile,
                                     overlap=overlap))

@@ -132,14 +132,16 @@ def evaluate_dataset(setup: DatasetSetup) -> DatasetResult:
         ends = list(setup.front_ends.get(camera.scale, ()))
         if not ends or ends[0].name != BICUBIC:
             raise ValueError(f"{setup.name}, camera {camera.name}: the first front end must be {BICUBIC}")
-        reference = None
+        reference, scored = None, {}
         for end in ends:
             samples, views_used, used_ids = setup.samples, views, ids
             if end.self_ensemble:
                 samples, used_ids = _subset(setup.samples, ids, keep)
                 views_used = [v for v, i in zip(views, ids) if i in keep]
-            outcome = record(oc.front_end_outcomes(setup.detector, samples, views_used, used_ids, end,
-                                                   bf16=setup.bf16), camera, end.name, end.trained_on)
+            if end.upscale not in scored:  # front ends sharing one function (EMBSR x2 = EDSR-PP) are scored once
+                scored[end.upscale] = oc.front_end_outcomes(setup.detector, samples, views_used, used_ids, end,
+                                                            bf16=setup.bf16)
+            outcome = record(scored[end.upscale].copy(), camera, end.name, end.trained_on)
             if end.name == BICUBIC:
                 reference = outcome
             problems = [p for p in (setup.detector_problem,) if p] + end.convergence_problems()

@@ -40,6 +40,7 @@ notebooks:
     clutter_heaps: 5
     clutter_objects: 4
   07_sr_for_grasping:  # reuses 03's detectors and 04's modules; trains 4 low-resolution detectors and 4 SR modules
-    ensemble_images: 40
-    rendered_sr_iterations: 1500
+    max_test_images: 60  # 60 rendered test images, the 49 real ones (the evaluation is the budget's largest part)
+    ensemble_images: 10
+    rendered_sr_iterations: 1000
     robot_repetitions: 5

@@ -84,6 +84,7 @@ notebooks:
     clutter_heaps: 10
     clutter_objects: 5
   07_sr_for_grasping:
+    max_test_images: 0
     ensemble_images: 0
     rendered_sr_iterations: 300000
     rendered_validation_images: 10

@@ -81,6 +81,29 @@ def test_an_unconverged_360_detector_makes_every_row_untestable() -> None:
     assert tb.conclusion(rs.evaluate_dataset(setup).table).startswith("No conclusion at this budget")
 
 
+def test_front_ends_sharing_a_function_are_scored_once() -> None:
+    torch.manual_seed(0)
+    detector = build_detector("darknet19", input_size=360, width_mult=0.125, offset=True, channels="rgb").eval()
+    calls = []
+
+    def counted(lr: np.ndarray) -> np.ndarray:
+        calls.append(lr.shape)
+        return _nearest(2)(lr)
+
+    ends = {2: [fe.bicubic_front_end(2), fe.FrontEnd("EDSR-PP", fe.RENDERED, 2, counted),
+                fe.FrontEnd("EMBSR", fe.RENDERED, 2, counted)]}
+    setup = rs.DatasetSetup("rendered", detector, _samples(3), [1, 2, 3], [cm.camera_named("x2")], ends, {}, ["25"],
+                            [1, 2, 3])
+    result = rs.evaluate_dataset(setup)
+    assert len(calls) == 3  # three images, one pass for both rows
+    table = result.table.set_index("row")
+    assert table.loc["EDSR-PP", "acc_25"] == table.loc["EMBSR", "acc_25"]
+    module = SimpleNamespace(config=SimpleNamespace(scale=2))
+    x2 = {e.name: e for e in fe.sr_front_ends({"edsr_x2": module, "sr2to1": module, "sr4to2": module}, fe.RENDERED, 2,
+                                              tile=64, overlap=8)}
+    assert x2["EMBSR"].upscale is x2["EDSR-PP"].upscale and x2["EMBSR+"].self_ensemble
+
+
 def test_wide_table_has_every_camera_and_threshold(result: rs.DatasetResult) -> None:
     wide = tb.resolution_table(result.table, ["x1", "x4"], ["25", "35"])
     assert {"x1_25", "x1_35", "x4_25", "x4_35", "x4_25_verdict", "sr_ms_x4"} <= set(wide.columns)
