@@ -39,7 +39,7 @@ profile: str = "default"  # profile name (set by the runner)
 output_dir: str = ""  # staging folder of this run (set by the runner; empty for interactive use)
 data_dir: str = ""  # folder of real datasets (set by the runner; empty for data/)
 reference_dir: str = ""  # folder of real reference subsets (set by the runner; empty when absent)
-dry_run: bool = False  # one SR iteration, few test images, one trial per method (set by the runner)
+dry_run: bool = False  # one SR iteration of small networks, two test images, one trial per method (set by the runner)
 seed: int = 0  # seed of the low-cost camera, the ensemble subset, the SR patches and the trials [>= 0]
 fold: int = 0  # object-wise fold of 03's cross-validation whose test fold is scored [>= 0]
 max_test_images: int = 60  # test images per dataset, the first of the fold or reference set (0: all) [>= 0]
@@ -87,7 +87,7 @@ run = open_run("07_sr_for_grasping", output_dir, profile)
 run.set_seed(seed)
 torch.set_num_threads(threads)
 if dry_run:
-    max_test_images, ensemble_images, rendered_sr_iterations, rendered_validation_images = 4, 2, 1, 1
+    max_test_images, ensemble_images, rendered_sr_iterations, rendered_validation_images = 2, 1, 1, 1
     cost_repeats, robot_repetitions, robot_calibration_placements = 1, 1, 12
 detector_parameters = notebook_parameters(TRAINING_NOTEBOOK, profile)
 setup = DetectorSetup.from_parameters(detector_parameters, dry_run=dry_run)
@@ -159,7 +159,7 @@ print(f"rendered: {len(train_images)} training, {len(val_images)} validation, {l
 photo_parameters = notebook_parameters(photo_sr.SR_NOTEBOOK, profile)
 settings = photo_sr.settings_from_parameters(photo_parameters)
 if dry_run:
-    settings = settings.for_dry_run()
+    settings = photo_sr.dry_run_settings(settings)
 sr_cache = cache_root / "sr_modules"
 photo_data = photo_sr.photo_data(photo_parameters, Path(data_dir) if data_dir else None)
 run.record_source("sr_train", role="source", kind=photo_data.kind, root=photo_data.root,

@@ -9,6 +9,7 @@ the modules the x2 and x4 front ends need are asked for: EDSR x2 and x4, and EMB
 """
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -57,6 +58,17 @@ def settings_from_parameters(parameters: Mapping[str, Any]) -> sx.SRSettings:
         sequential_retraining=p["sequential_retraining"], self_ensemble=p["self_ensemble"],
         edsr_budget=p["edsr_budget"], single_networks_at_x8=p["single_networks_at_x8"], tile=p["tile"],
         overlap=p["overlap"])
+
+
+DRY_RUN_NETWORK = {"sr_blocks": 1, "sr_width": 8}
+"""A dry run's SR network size: one iteration of every training (:meth:`SRSettings.for_dry_run`) on networks
+small enough that scoring every front end on a few 360 crops stays within minutes even under the paper profile."""
+
+
+def dry_run_settings(settings: sx.SRSettings) -> sx.SRSettings:
+    """``settings`` for a dry run: :meth:`~graspsr_lib.sr.experiments.SRSettings.for_dry_run` at
+    :data:`DRY_RUN_NETWORK` (its modules are new, never 04's)."""
+    return dataclasses.replace(settings.for_dry_run(), **DRY_RUN_NETWORK)
 
 
 def photo_data(parameters: Mapping[str, Any], data_dir: Path | None) -> sx.SRData:
