@@ -141,7 +141,7 @@ def test_every_numeric_and_sized_parameter_declares_a_range(source: Path) -> Non
 
 def test_the_notebooks_have_declarations_for_the_known_pitfalls() -> None:
     specs = {p.stem: _source_spec(p) for p in SOURCES}
-    assert len(specs) == 6
+    assert len(specs) == 7  # 01-06 and 07_sr_for_grasping
     for spec in specs.values():
         assert spec.parameters["seed"].constraint.violation(-1) is not None
         if "rendered_dataset" in spec.parameters:
