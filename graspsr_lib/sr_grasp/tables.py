@@ -58,8 +58,8 @@ def conclusion(long: pd.DataFrame, threshold: str = "25") -> str:
     column = f"verdict_{threshold}"
     testable = rows[rows[column] != vd.NOT_TESTABLE]
     if rows.empty or testable.empty:
-        return (f"No conclusion at this budget: every SR front end rests on a network that did not converge "
-                f"({len(rows)} comparisons not testable at Jaccard {threshold}%).")
+        return (f"No conclusion at this budget: every SR comparison rests on a network that did not converge (the "
+                f"360 detector or an SR module; {len(rows)} comparisons not testable at Jaccard {threshold}%).")
     helps = testable[testable[column] == vd.HELPS]
     if helps.empty:
         return (f"SR did not measurably help: none of the {len(testable)} testable comparisons with bicubic at "
