@@ -164,12 +164,13 @@ sr_cache = cache_root / "sr_modules"
 photo_data = photo_sr.photo_data(photo_parameters, Path(data_dir) if data_dir else None)
 run.record_source("sr_train", role="source", kind=photo_data.kind, root=photo_data.root,
                   files=photo_data.train_files.values(), note=photo_data.description)
-photo_modules = photo_sr.photo_modules(photo_data, settings, sr_cache, device="cpu")
+sr_device = photo_sr.sx.resolve_device(photo_parameters["device"])  # 04's training device; inference runs on the CPU
+photo_modules = photo_sr.photo_modules(photo_data, settings, sr_cache, device=sr_device)
 held = val_images[:rendered_validation_images]
 hr_set = rendered_sr.rendered_hr_set(train_images, held, test_images)
 rendered_settings = rendered_sr.rendered_settings(settings, iterations=rendered_sr_iterations,
                                                   n_validation=0 if dry_run else len(held))
-rendered_modules = rendered_sr.rendered_modules(hr_set, rendered_settings, sr_cache, device="cpu")
+rendered_modules = rendered_sr.rendered_modules(hr_set, rendered_settings, sr_cache, device=sr_device)
 for module in [*photo_modules.values(), *rendered_modules.values()]:
     module.model.cpu()
 modules_table = reports.modules_table({fe.PHOTOGRAPHS: photo_modules, fe.RENDERED: rendered_modules})
