@@ -72,6 +72,7 @@ from graspsr_lib.robot import trial_protocols as tp
 from graspsr_lib.robot import trials as tr
 from graspsr_lib.robot.rendered_dataset import RenderedDatasetParams, build_rendered_dataset
 from graspsr_lib.runner.profiles import notebook_parameters
+from graspsr_lib.sr.experiments import resolve_device as resolve_sr_device
 from graspsr_lib.sr.training import CONVERGENCE_RULE as SR_CONVERGENCE_RULE
 from graspsr_lib.sr_grasp import cameras as cm
 from graspsr_lib.sr_grasp import detectors as dt
@@ -164,7 +165,7 @@ sr_cache = cache_root / "sr_modules"
 photo_data = photo_sr.photo_data(photo_parameters, Path(data_dir) if data_dir else None)
 run.record_source("sr_train", role="source", kind=photo_data.kind, root=photo_data.root,
                   files=photo_data.train_files.values(), note=photo_data.description)
-sr_device = photo_sr.sx.resolve_device(photo_parameters["device"])  # 04's training device; inference runs on the CPU
+sr_device = resolve_sr_device(photo_parameters["device"])  # 04's training device; inference runs on the CPU
 photo_modules = photo_sr.photo_modules(photo_data, settings, sr_cache, device=sr_device)
 held = val_images[:rendered_validation_images]
 hr_set = rendered_sr.rendered_hr_set(train_images, held, test_images)
