@@ -94,8 +94,8 @@ def sr_front_ends(modules: Mapping[str, TrainedModule], trained_on: str, scale: 
         edsr_pp = module_front_end("EDSR-PP", trained_on, modules["sr2to1"], self_ensemble=False, tile=tile,
                                    overlap=overlap)
         embsr = FrontEnd("EMBSR", trained_on, 2, edsr_pp.upscale, edsr_pp.modules, False)
-        ends += [edsr_pp, embsr, chain_front_end("EMBSR+", trained_on, Chain("EMBSR x2", (("sr2to1", modules["sr2to1"]),),
-                                                                              True), tile=tile, overlap=overlap)]
+        ensembled = Chain("EMBSR x2", (("sr2to1", modules["sr2to1"]),), True)
+        ends += [edsr_pp, embsr, chain_front_end("EMBSR+", trained_on, ensembled, tile=tile, overlap=overlap)]
         return ends
     steps = (("sr4to2", modules["sr4to2"]), ("sr2to1", modules["sr2to1"]))
     for name, ensemble in (("EMBSR", False), ("EMBSR+", True)):

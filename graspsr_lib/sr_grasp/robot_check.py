@@ -51,5 +51,6 @@ def robot_summary(success: pd.DataFrame, reference: str) -> pd.DataFrame:
     ref = average.loc[reference]
     out = average[["successes", "n", "success_pct", "ci_low_pct", "ci_high_pct"]].copy()
     out[f"minus_{reference}_points"] = out["success_pct"] - ref["success_pct"]
-    out["intervals_overlap_reference"] = (out["ci_low_pct"] <= ref["ci_high_pct"]) & (out["ci_high_pct"] >= ref["ci_low_pct"])
+    overlap = (out["ci_low_pct"] <= ref["ci_high_pct"]) & (out["ci_high_pct"] >= ref["ci_low_pct"])
+    out["intervals_overlap_reference"] = overlap
     return out.reset_index()
