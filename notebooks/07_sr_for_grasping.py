@@ -162,7 +162,7 @@ settings = photo_sr.settings_from_parameters(photo_parameters)
 if dry_run:
     settings = photo_sr.dry_run_settings(settings)
 sr_cache = cache_root / "sr_modules"
-photo_data = photo_sr.photo_data(photo_parameters, Path(data_dir) if data_dir else None)
+photo_data = photo_sr.photo_data(photo_parameters, Path(data_dir) if data_dir else None, dry_run=dry_run)
 run.record_source("sr_train", role="source", kind=photo_data.kind, root=photo_data.root,
                   files=photo_data.train_files.values(), note=photo_data.description)
 sr_device = resolve_sr_device(photo_parameters["device"])  # 04's training device; inference runs on the CPU

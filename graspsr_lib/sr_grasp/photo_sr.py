@@ -71,10 +71,15 @@ def dry_run_settings(settings: sx.SRSettings) -> sx.SRSettings:
     return dataclasses.replace(settings.for_dry_run(), **DRY_RUN_NETWORK)
 
 
-def photo_data(parameters: Mapping[str, Any], data_dir: Path | None) -> sx.SRData:
-    """04's training and evaluation photographs (:func:`graspsr_lib.sr.experiments.load_sr_data`)."""
+def photo_data(parameters: Mapping[str, Any], data_dir: Path | None, *, dry_run: bool = False) -> sx.SRData:
+    """04's training and evaluation photographs (:func:`graspsr_lib.sr.experiments.load_sr_data`); a dry run
+    takes 04's dry-run data (one training and one evaluation image, centred crops, no held-apart image)."""
     _require(parameters, DATA_PARAMETERS)
     p = parameters
+    if dry_run:
+        return sx.load_sr_data(data_dir, n_train=1, n_eval=1, seed=p["seed"], n_validation=0,
+                               grey_training=p["grey_training"], train_crop_px=sx.DRY_RUN_TRAIN_CROP_PX,
+                               eval_crop_px=sx.DRY_RUN_EVAL_CROP_PX)
     return sx.load_sr_data(data_dir, n_train=p["n_train_images"], n_eval=p["n_eval_images"], seed=p["seed"],
                            n_validation=p["n_validation_images"], grey_training=p["grey_training"])
 
