@@ -75,3 +75,12 @@ def test_lowres_detector_is_ours360_at_the_camera_size() -> None:
             ours.backbone, ours.offset, ours.channels, ours.width_mult)
     with pytest.raises(ValueError, match="expected 2 or 4"):
         dt.lowres_spec(setup, 3)
+
+
+def test_dry_run_photographs_fit_every_profile() -> None:
+    """The paper profile asks 04 for 10 evaluation images; a dry run takes 04's one-image dry-run data instead."""
+    data = photo_sr.photo_data(notebook_parameters(photo_sr.SR_NOTEBOOK, "paper"), None, dry_run=True)
+    assert len(data.train.images) == 1 and len(data.evaluation.images) == 1 and data.cropped
+    small = photo_sr.dry_run_settings(photo_sr.settings_from_parameters(notebook_parameters(photo_sr.SR_NOTEBOOK,
+                                                                                            "paper")))
+    assert (small.sr_blocks, small.sr_width, small.iterations) == (1, 8, 1)
