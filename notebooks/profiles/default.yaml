@@ -39,3 +39,8 @@ notebooks:
     variant: matched_scale
     clutter_heaps: 5
     clutter_objects: 4
+  07_sr_for_grasping:  # reuses 03's detectors and 04's modules; trains 4 low-resolution detectors and 4 SR modules
+    max_test_images: 60  # 60 rendered test images, the 49 real ones (the evaluation is the budget's largest part)
+    ensemble_images: 10
+    rendered_sr_iterations: 1000
+    robot_repetitions: 5
