@@ -121,11 +121,14 @@ def raw_log(table: pd.DataFrame, name: str = "") -> bool:
 
 
 def linked(table: pd.DataFrame, name: str, thesis_ref: str | None) -> bool:
-    """True for a table the report links instead of inlining: a raw log (:func:`raw_log`), or a table
-    beyond the thesis (no ``thesis_ref``) larger than :data:`MAX_EXTRA_ROWS` x :data:`MAX_EXTRA_COLUMNS`."""
+    """True for a table the report links instead of inlining: a raw log (:func:`raw_log`), or a table that
+    is not one of the thesis's own (no ``thesis_ref``, or a supporting table whose name does not start with
+    ``table_``, e.g. a failure breakdown or a per-protocol summary beside Table 2.2) larger than
+    :data:`MAX_EXTRA_ROWS` x :data:`MAX_EXTRA_COLUMNS`."""
     if raw_log(table, name):
         return True
-    return not thesis_ref and (len(table) > MAX_EXTRA_ROWS or len(table.columns) > MAX_EXTRA_COLUMNS)
+    supporting = not thesis_ref or not name.startswith("table_")
+    return supporting and (len(table) > MAX_EXTRA_ROWS or len(table.columns) > MAX_EXTRA_COLUMNS)
 
 
 #: Text cells longer than this, in a column with at most :data:`MAX_NOTED_VALUES` distinct values, are

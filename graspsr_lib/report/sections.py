@@ -69,7 +69,7 @@ def _table_body(notebook: NotebookResults, entry: dict[str, Any], comparable: bo
     link = f"{notebook.notebook}/{name}.csv"
     if table is None:
         return [f"(no `{link}`)", ""]
-    if name == "table_2_2" and "thesis_method" in table:
+    if name.startswith("table_2_2") and {"thesis_method", "object", "method", "success_pct"} <= set(table.columns):
         return [markdown(success_grid(table), float_digits=1), "",
                 f"Success in % of trials, ours / thesis; intervals and counts per cell in [`{name}.csv`]({link}).", ""]
     if linked(table, name, entry.get("thesis_ref")):

@@ -202,3 +202,17 @@ def test_table_2_1_claim_cells_read_paired_outcomes_and_older_fold_differences()
     assert _ours_pair(paired) == "+12.5 points on 80 paired images over 3 folds (McNemar p = 0.0123)"
     older = SimpleNamespace(mean_difference=-17.02, spread_of_difference=11.5, shared_folds=3)
     assert _ours_pair(older).startswith("-17.0 ± 11.5 points over 3 folds")
+
+
+def test_table_2_2_variants_are_shown_in_the_thesis_shape(default_copy: Path) -> None:
+    """A declared variant of Table 2.2 (e.g. ``table_2_2_matched_scale``) is printed as the thesis's grid
+    (objects x methods, ours / thesis), like the primary table, never as its long per-method listing."""
+    variants = sorted(p.stem for p in (default_copy / "06_robot_trials").glob("table_2_2_*.csv"))
+    if not variants:
+        pytest.skip("the published 06 results declare no Table 2.2 variant")
+    md = report_markdown("default", default_copy, ORDER)
+    for name in variants:
+        start = md.index(f"### Table 2.2: [{name}]")
+        section = md[start: md.index("\n### ", start + 1)]
+        assert "| object | Lenz* (ours / thesis) |" in section, section[:400]
+        assert "| Lenz (ours) | toothbrush |" not in section
