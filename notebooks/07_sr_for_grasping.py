@@ -32,7 +32,8 @@
 #   this CPU beside each row; a row on a network that did not converge is "not testable at this budget".
 # * **Robot check**: Table 2.2's protocol (primary, robot masked out) for Ours(360) with the robot camera
 #   reduced x4, with bicubic and with the best SR front end, same seeds and poses, Wilson intervals.
-# * **Figure**: a rendered scene at x4, bicubic vs SR vs the 360 camera, with the detections.
+# * **Figure**: a rendered scene at x4 (and a real one when the real Cornell dataset is a source), bicubic vs
+#   SR vs the 360 camera, with the detections.
 
 # %% tags=["parameters"]
 profile: str = "default"  # profile name (set by the runner)
@@ -65,7 +66,7 @@ from graspsr_lib.grasp.cornell import find_cornell_root, load_cornell
 from graspsr_lib.grasp.convergence import RULE as DETECTOR_CONVERGENCE_RULE
 from graspsr_lib.grasp.detector_setup import TRAINING_NOTEBOOK, DetectorSetup, cached_transfer_detector
 from graspsr_lib.grasp.inference import CropDetector
-from graspsr_lib.grasp.sources import dataset_files
+from graspsr_lib.grasp.sources import cornell_source, dataset_files
 from graspsr_lib.grasp.training import as_cache, evaluation_samples, load_images, run_key
 from graspsr_lib.report.run import open_run
 from graspsr_lib.robot import trial_protocols as tp
@@ -137,14 +138,19 @@ lowres_whole = {s: dt.whole_dataset_detector(setup, dt.lowres_spec(setup, s), re
                 for s in (2, 4)}
 for trained in [ours_fold, ours_transfer, *lowres_fold.values(), *lowres_whole.values()]:
     trained.model.cpu()
-real_root = find_cornell_root(Path(reference_dir)) if reference_dir and Path(reference_dir).is_dir() else None
+real_source = cornell_source(Path(data_dir)) if data_dir else None  # the real Cornell dataset, when a source
+if real_source is not None and real_source.kind == "real":
+    real_name, real_role, real_root = "cornell", "source", real_source.root
+else:
+    real_name, real_role = "cornell_reference", "reference"
+    real_root = find_cornell_root(Path(reference_dir)) if reference_dir and Path(reference_dir).is_dir() else None
 real = load_cornell(real_root) if real_root is not None else None
 if real is not None:
-    run.record_source("cornell_reference", role="reference", kind="real", root=real_root, files=dataset_files(real))
+    run.record_source(real_name, role=real_role, kind="real", root=real_root, files=dataset_files(real))
     real_images = load_images(real, depth=False)[: max_test_images or None]
 else:
-    run.record_source("cornell_reference", role="reference", kind="absent", root=None,
-                      note="no real Cornell reference subset: the real half of the table is not run")
+    run.record_source(real_name, role=real_role, kind="absent", root=None,
+                      note="no real Cornell dataset or reference subset: the real half of the table is not run")
     real_images = []
 print(f"rendered: {len(train_images)} training, {len(val_images)} validation, {len(test_images)} test images "
       f"(fold {fold} of {k_folds}); real: {len(real_images)} images")
@@ -313,7 +319,8 @@ display_robot
 #
 # The x4 camera view, bicubic, the best SR front end and the 360 camera, with Ours(360)'s top 3 detections
 # (thick: the top-1, green when correct at Jaccard 25%). Figures draw the sources only (never the real
-# reference subsets), so the real scene is drawn only when the real Cornell dataset is this run's source.
+# reference subsets), so the real scene is drawn only when the real Cornell dataset is this run's source
+# (found under `data_dir`; it is then also the real half of the table, scored by the transfer Ours(360)).
 
 # %%
 best_row, best_trained_on = tb.best_front_end(long, camera="x4", threshold="25", dataset="rendered")
@@ -322,10 +329,20 @@ scored = [k for k, s in enumerate(rendered_samples) if s.scorable]
 shown = scored[0] if scored else 0
 scene = scene_panels(ours_fold.model, rendered_samples[shown], cm.camera_named("x4"), [front_ends[4][0], best],
                      seed=seed, image_id=rendered_ids[shown])
-fig = x4_figure([(f"rendered test image {rendered_ids[shown]}", rendered_samples[shown], scene)])
+rows = [(f"rendered test image {rendered_ids[shown]}", rendered_samples[shown], scene)]
+real_scored = [k for k, s in enumerate(real_samples) if s.scorable]
+if real_role == "source" and real_scored:  # a real scene is drawn only from a real source, never a reference subset
+    k = real_scored[0]
+    rows.append((f"real Cornell image {real_ids[k]}", real_samples[k],
+                 scene_panels(ours_transfer.model, real_samples[k], cm.camera_named("x4"), [front_ends[4][0], best],
+                              seed=seed, image_id=real_ids[k])))
+real_part = f" and a real Cornell scene (image {real_ids[real_scored[0]]}, transfer Ours(360))" if len(rows) > 1 else ""
+real_note = "" if len(rows) > 1 else ("; the real scene is drawn only when the real Cornell dataset is a source "
+                                      "(data-dir), never from the reference subset")
+fig = x4_figure(rows)
 run.write_figure(fig, "fig_x4_scene", caption=(
-    f"A rendered test scene (image {rendered_ids[shown]}, fold {fold}) seen by the x4 camera, brought back by "
-    f"bicubic and by {best.label}, beside the 360 camera, with Ours(360)'s top-3 detections (thick: top-1, green "
-    "correct / red wrong at Jaccard 25%; grey: ground truth); the real scene is not drawn (reference subsets are "
-    "never drawn)"), protocol=protocol, sources=["rendered"])
+    f"A rendered test scene (image {rendered_ids[shown]}, fold {fold}){real_part} seen by the x4 camera, brought "
+    f"back by bicubic and by {best.label}, beside the 360 camera, with Ours(360)'s top-3 detections (thick: top-1, "
+    f"green correct / red wrong at Jaccard 25%; grey: ground truth){real_note}"),
+    protocol=protocol, sources=["rendered", *(["cornell"] if len(rows) > 1 else [])])
 run.finish()
