@@ -84,12 +84,21 @@ def memory_of_thesis(backbones: pd.Series, facts: Mapping[str, object]) -> pd.Se
     return backbones.map(lookup).astype("float64")
 
 
+#: Columns of a Table 2.2 success table (``table_2_2*.csv``) that :func:`success_grid` reads.
+SUCCESS_GRID_COLUMNS = frozenset({"method", "object", "success_pct", "thesis_method", "thesis_success_pct"})
+
+
+def is_success_table(name: str, table: pd.DataFrame) -> bool:
+    """Whether ``table`` (file stem ``name``) is a Table 2.2 success table that :func:`success_grid` can print:
+    a ``table_2_2*`` name with every column of :data:`SUCCESS_GRID_COLUMNS`."""
+    return name.startswith("table_2_2") and SUCCESS_GRID_COLUMNS <= set(table.columns)
+
+
 def success_grid(table: pd.DataFrame) -> pd.DataFrame:
     """Table 2.2 in the thesis's shape: one row per object (Average last), one ``"ours / thesis"`` column
     per method that the thesis has, then our extra methods (ours only), from ``table_2_2.csv``."""
-    needed = {"method", "object", "success_pct", "thesis_method", "thesis_success_pct"}
-    if not needed <= set(table.columns):
-        raise ValueError(f"table_2_2 lacks columns {sorted(needed - set(table.columns))}")
+    if not SUCCESS_GRID_COLUMNS <= set(table.columns):
+        raise ValueError(f"table_2_2 lacks columns {sorted(SUCCESS_GRID_COLUMNS - set(table.columns))}")
     objects = list(dict.fromkeys(table.object))
     grid = pd.DataFrame({"object": objects})
     for method, rows in table.groupby("method", sort=False):

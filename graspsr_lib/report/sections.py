@@ -13,8 +13,8 @@ import pandas as pd
 from graspsr_lib.report.claims import CLAIM_OUTPUTS, SR_REFS, compact_evidence
 from graspsr_lib.report.budget import compare_budget, is_comparable, load_budgets
 from graspsr_lib.report.protocols import CUT_NOTE, common_protocol, protocol_changes, protocol_lines, value_text
-from graspsr_lib.report.readable import (beside_tables, linked, markdown, memory_of_thesis, paired_values,
-                                         raw_log, success_grid)
+from graspsr_lib.report.readable import (beside_tables, is_success_table, linked, markdown, memory_of_thesis,
+                                         paired_values, raw_log, success_grid)
 from graspsr_lib.report.results import NotebookResults
 from graspsr_lib.report.rules import is_rule_key
 from graspsr_lib.report.thesis_numbers import THESIS_TABLES
@@ -69,7 +69,7 @@ def _table_body(notebook: NotebookResults, entry: dict[str, Any], comparable: bo
     link = f"{notebook.notebook}/{name}.csv"
     if table is None:
         return [f"(no `{link}`)", ""]
-    if name.startswith("table_2_2") and {"thesis_method", "object", "method", "success_pct"} <= set(table.columns):
+    if is_success_table(name, table):
         return [markdown(success_grid(table), float_digits=1), "",
                 f"Success in % of trials, ours / thesis; intervals and counts per cell in [`{name}.csv`]({link}).", ""]
     if linked(table, name, entry.get("thesis_ref")):
