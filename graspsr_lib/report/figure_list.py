@@ -108,6 +108,6 @@ def figures_section(profile_dir: Path, results: dict[str, NotebookResults]) -> l
     if drawn:
         lines += ["", "Drawn by `graspsr report` from the project's own objects:", ""]
         for entry in drawn:
-            lines += [f"#### {entry['ref']}: {entry['name']}", "", f"*{entry['caption']}*", "",
+            lines += [f"*{entry['caption']}*", "",  # the caption starts with the figure's number
                       f"![{entry['name']}]({FIGURES_FOLDER}/{entry['file']})", ""]
     return lines + [""]

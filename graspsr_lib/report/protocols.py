@@ -57,7 +57,7 @@ def value_text(value: Any) -> str:
 
 
 #: A grouped protocol line longer than this is cut, pointing to the provenance files that hold it whole.
-MAX_LINE = 300
+MAX_LINE = 180
 CUT_NOTE = " ... (whole in each output's `.provenance.json`)"
 
 

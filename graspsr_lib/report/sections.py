@@ -10,7 +10,7 @@ from typing import Any
 
 import pandas as pd
 
-from graspsr_lib.report.claims import CLAIM_OUTPUTS, SR_REFS, compact_evidence
+from graspsr_lib.report.claims import CLAIM_OUTPUTS, HOLDS, SR_REFS, compact_evidence, split_verdict
 from graspsr_lib.report.budget import compare_budget, is_comparable, load_budgets
 from graspsr_lib.report.protocols import CUT_NOTE, common_protocol, protocol_changes, protocol_lines, value_text
 from graspsr_lib.report.readable import (beside_tables, is_success_table, linked, markdown, memory_of_thesis,
@@ -25,13 +25,22 @@ def anchor(name: str) -> str:
     return f"protocol-{name}"
 
 
+#: A data source's note in a protocol section's Data line is cut after this many characters.
+MAX_SOURCE_NOTE = 120
+
+
 def _sources_text(sources: list[dict[str, Any]], stated: str | None = None) -> str:
     """The data sources, one clause each; a note equal to ``stated`` (the protocol's ``data`` line, printed
     below it) is referred to, not repeated."""
     def note(source: dict[str, Any]) -> str:
         if not source.get("note"):
             return ""
-        return "; see `data` below" if source["note"] == stated else f"; {source['note']}"
+        if source["note"] == stated:
+            return "; see `data` below"
+        text = str(source["note"])
+        if len(text) > MAX_SOURCE_NOTE:
+            text = text[:MAX_SOURCE_NOTE].rsplit(" ", 1)[0] + " ... (whole in its `manifest.json`)"
+        return f"; {text}"
 
     parts = [f"{s['name']} ({s['role']}, {s['kind']}, {s['n_files']} files"
              + (f", `{s['root']}`" if s.get("root") else "") + note(s) + ")"
@@ -151,18 +160,35 @@ def output_section(notebook: NotebookResults, entry: dict[str, Any], common: dic
 
 
 #: An output's protocol changes are cut after this many characters (whole in its ``.provenance.json``).
-MAX_CHANGES_LINE = 600
+MAX_CHANGES_LINE = 300
 #: Captions in the beyond-the-thesis table are cut after this many characters (whole in the manifest).
-MAX_CAPTION = 120
+MAX_CAPTION = 64
+#: An output with more verdicts than this is summarised in the beyond-the-thesis section: counts per verdict
+#: word, and the claims whose verdict is not "holds" by name (every verdict is in its ``.provenance.json``).
+MAX_VERDICT_BULLETS = 4
 
 BEYOND_NOTE = ("Outputs the thesis has no table or figure for, one row each: the heading links the CSV or PNG; "
                "the protocol of each is its notebook's (above) with what it changes in its `.provenance.json`.")
 
 
+def verdict_bullets(verdicts: dict[str, Any], output: str) -> list[str]:
+    """The bullets of one output's ``verdicts`` (claim -> verdict text) in the beyond-the-thesis section: one
+    per claim up to :data:`MAX_VERDICT_BULLETS`; above that a count per verdict word, with the claims that do
+    not hold named, and where each verdict is (``output``: ``notebook/name``)."""
+    if len(verdicts) <= MAX_VERDICT_BULLETS:
+        return [f"  - {claim}: {compact_evidence(str(verdict))}" for claim, verdict in verdicts.items()]
+    by_word: dict[str, list[str]] = {}
+    for claim, verdict in verdicts.items():
+        by_word.setdefault(split_verdict(str(verdict))[0], []).append(claim)
+    lines = [f"  - {len(verdicts)} verdicts, each in `{output}.provenance.json`: " +
+             "; ".join(f"{word} {len(claims)}" for word, claims in by_word.items())]
+    return lines + [f"  - {word}: {', '.join(claims)}" for word, claims in by_word.items() if word != HOLDS]
+
+
 def beyond_section(ordered: list[tuple[NotebookResults, dict[str, Any]]],
                    commons: dict[str, dict[str, Any]] | None = None) -> list[str]:
-    """``### Beyond the thesis``: one row per output without a thesis reference (linked file, caption,
-    verdict count), then the verdicts of those that record any, as short bullets."""
+    """``### Beyond the thesis``: one row per output without a thesis reference (linked file, caption; "verdicts
+    below" when it records any), then those verdicts as short bullets (:func:`verdict_bullets`)."""
     if not ordered:
         return []
     rows, verdict_lines = [], []
@@ -176,11 +202,9 @@ def beyond_section(ordered: list[tuple[NotebookResults, dict[str, Any]]],
             what = what[:MAX_CAPTION].rsplit(" ", 1)[0] + " ..."
         if entry.get("not_run"):
             what = f"**not run**: {entry['not_run']} ({what})" if what else f"**not run**: {entry['not_run']}"
-        rows.append({"output": link, "what": what,
-                     "verdicts": len(verdicts) or ""})
+        rows.append({"output": link + (" (verdicts below)" if verdicts else ""), "what": what})
         if verdicts:
-            verdict_lines += [f"- **{name}**:"] + [f"  - {claim}: {compact_evidence(str(verdict))}"
-                                                   for claim, verdict in verdicts.items()]
+            verdict_lines += [f"- **{name}**:"] + verdict_bullets(verdicts, f"{notebook.notebook}/{name}")
     lines = ['<a id="beyond"></a>', "", "### Beyond the thesis", "", BEYOND_NOTE, "",
              markdown(pd.DataFrame(rows), notes=False), ""]
     return lines + (["Their verdicts:", ""] + verdict_lines + [""] if verdict_lines else [])
