@@ -4,7 +4,11 @@ Every pair overlaps and passes the angle test, so no shortcut can skip the polyg
 ``results/benchmarks/rectangle_metric.json``: pairs per second (from the fastest and the median of the
 repeats) for ``jaccard`` and for ``rectangle_metric`` with one and with five ground truths per image,
 with the mix, numpy version, CPU count, load average, platform, the CPU capabilities and this machine's
-fp32 GEMM limit (context: the metric has no network FLOPs). ``--before COMMIT`` adds an interleaved
+fp32 GEMM limit (context: the metric has no network FLOPs). ``compiled`` times today's numpy functions and the
+compiled ones (:mod:`graspsr_lib.grasp.metric_compiled`, numba) interleaved in this process after a JIT
+warm-up, on the benchmark mix and on a hard mix (:func:`graspsr_lib.grasp.metric_mixes.hard_mix`: angle
+rejects, disjoint, zero-area, identical, touching, exact-threshold pairs), with the booleans compared;
+the JIT compile time is measured in fresh subprocesses with an empty numba cache. ``--before COMMIT`` adds an interleaved
 before/after comparison of ``rectangle_metric`` (one ground truth per image) against that commit
 (``graspsr_lib.common.speed.compare_commits``, fresh subprocesses, wall and CPU time).
 Run: ``.venv/bin/python benchmarks/bench_rectangle_metric.py [--pairs N] [--repeats R] [--before 2bcd763]``.
@@ -12,8 +16,12 @@ Run: ``.venv/bin/python benchmarks/bench_rectangle_metric.py [--pairs N] [--repe
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from typing import Callable
 
@@ -25,6 +33,10 @@ from graspsr_lib.common.benchmarks import write_benchmark
 from graspsr_lib.common.provenance import machine
 from graspsr_lib.common.roofline import limit_context
 from graspsr_lib.common.speed import compare_commits
+from graspsr_lib.grasp.metric_compiled import rectangle_metric_compiled, rectangle_metric_flat
+from graspsr_lib.grasp.metric_mixes import HARD_MIX, hard_mix
+from graspsr_lib.grasp.overlap_kernel import jaccard_compiled
+from graspsr_lib.paths import REPO_ROOT
 
 TARGET_PAIRS_PER_S = 1_000_000
 """Issue 16: at least 1 M pairs/s for rectangle_metric with one ground truth per image (was 100 k)."""
@@ -107,6 +119,101 @@ def _timed(call: Callable[[], np.ndarray], n_pairs: int, repeats: int) -> dict[s
     }
 
 
+def _interleaved(calls: dict[str, Callable[[], np.ndarray]], n_pairs: int, repeats: int) -> dict[str, dict]:
+    """:func:`_timed` of every call in ``calls``, round-robin within each repeat (the same machine load for
+    all), after one warm-up call each."""
+    for call in calls.values():
+        call()
+    seconds: dict[str, list[float]] = {name: [] for name in calls}
+    cpu_seconds: dict[str, list[float]] = {name: [] for name in calls}
+    for _ in range(repeats):
+        for name, call in calls.items():
+            start, cpu_start = time.perf_counter(), time.process_time()
+            call()
+            seconds[name].append(time.perf_counter() - start)
+            cpu_seconds[name].append(time.process_time() - cpu_start)
+    return {name: {"seconds_min": min(seconds[name]), "seconds_median": statistics.median(seconds[name]),
+                   "pairs_per_s": n_pairs / min(seconds[name]),
+                   "pairs_per_s_median": n_pairs / statistics.median(seconds[name]),
+                   "cpu_seconds_min": min(cpu_seconds[name]),
+                   "cpu_seconds_median": statistics.median(cpu_seconds[name]),
+                   "pairs_per_cpu_s": n_pairs / min(cpu_seconds[name]),
+                   "pairs_per_cpu_s_median": n_pairs / statistics.median(cpu_seconds[name])} for name in calls}
+
+
+JIT_PROBE = """
+import time
+start, cpu_start = time.perf_counter(), time.process_time()
+import numpy as np
+from graspsr_lib.grasp.metric_compiled import rectangle_metric_compiled
+from graspsr_lib.grasp.overlap_kernel import jaccard_compiled
+from graspsr_lib.paths import REPO_ROOT
+square = np.array([[[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]]])
+rectangle_metric_compiled(square, [square]); jaccard_compiled(square, square)
+print(time.perf_counter() - start, time.process_time() - cpu_start)
+"""
+
+
+def _first_call_seconds(cache_dir: str | None) -> dict[str, float]:
+    """Wall and CPU seconds of importing the compiled modules and calling them once, in a fresh process;
+    ``cache_dir``: an empty numba cache (so the kernels are compiled) or ``None`` (the cache beside the
+    modules, filled by this benchmark's own warm-up)."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(REPO_ROOT), os.environ.get("PYTHONPATH")])))
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = cache_dir
+    result = subprocess.run([sys.executable, "-c", JIT_PROBE], env=env, capture_output=True, text=True, check=True)
+    wall, cpu = map(float, result.stdout.split())
+    return {"wall_s": wall, "cpu_s": cpu}
+
+
+def _compiled_record(args: argparse.Namespace, n: int, predictions: np.ndarray, truths: np.ndarray) -> dict:
+    """Today's functions and the compiled ones, interleaved, on the benchmark mix and the hard mix."""
+    with tempfile.TemporaryDirectory() as empty_cache:
+        jit = {"compile_and_first_call_empty_cache": _first_call_seconds(empty_cache),
+               "first_call_cached": _first_call_seconds(None)}
+    hard_predictions, hard_truths = hard_mix(np.random.default_rng(args.seed + 1), n)
+    mixes = {}
+    for label, (p, t) in {"benchmark_mix": (predictions, truths), "hard_mix": (hard_predictions, hard_truths)}.items():
+        one_each, offsets = [truth[None] for truth in t], np.arange(n + 1)
+        timings = _interleaved({
+            "numpy_rectangle_metric": lambda: rectangle_metric(p, one_each),
+            "compiled_rectangle_metric": lambda: rectangle_metric_compiled(p, one_each),
+            "compiled_rectangle_metric_flat": lambda: rectangle_metric_flat(p, t, offsets),
+            "numpy_jaccard": lambda: jaccard(p, t),
+            "compiled_jaccard": lambda: jaccard_compiled(p, t),
+        }, n, args.repeats)
+        expected = rectangle_metric(p, one_each)
+        scores, compiled_scores = jaccard(p, t), jaccard_compiled(p, t)
+        mixes[label] = {
+            "timings": timings,
+            "identical_booleans": int((rectangle_metric_compiled(p, one_each) == expected).sum()),
+            "identical_booleans_flat": int((rectangle_metric_flat(p, t, offsets) == expected).sum()),
+            "pairs": n,
+            "fraction_correct_at_25": float(expected.mean()),
+            "jaccard_max_abs_difference": float(np.abs(scores - compiled_scores).max()),
+            "jaccard_bit_identical": int((scores == compiled_scores).sum()),
+            "speedup_cpu_rectangle_metric": timings["numpy_rectangle_metric"]["cpu_seconds_min"]
+            / timings["compiled_rectangle_metric"]["cpu_seconds_min"],
+        }
+    headline = mixes["benchmark_mix"]["timings"]["compiled_rectangle_metric"]
+    flat = mixes["benchmark_mix"]["timings"]["compiled_rectangle_metric_flat"]
+    return {
+        "what": "graspsr_lib.grasp.metric_compiled.rectangle_metric_compiled (numba kernel, per-image lists as "
+        "rectangle_metric takes them) and rectangle_metric_flat (concatenated ground truths with offsets), one "
+        "ground truth per image, against today's rectangle_metric, interleaved round-robin in this process",
+        "hard_mix": HARD_MIX,
+        "mixes": mixes,
+        "jit": jit,
+        "pairs_per_s": headline["pairs_per_s"],
+        "pairs_per_cpu_s": headline["pairs_per_cpu_s"],
+        "meets_target": headline["pairs_per_s"] >= TARGET_PAIRS_PER_S,
+        "meets_target_cpu": headline["pairs_per_cpu_s"] >= TARGET_PAIRS_PER_S,
+        "meets_target_flat_cpu": flat["pairs_per_cpu_s"] >= TARGET_PAIRS_PER_S,
+        "numba": importlib.metadata.version("numba"),
+        "llvmlite": importlib.metadata.version("llvmlite"),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pairs", type=int, default=200_000, help="prediction/ground-truth pairs per call")
@@ -144,6 +251,7 @@ def main() -> None:
             lambda: rectangle_metric(grouped_predictions, five_each), n, args.repeats
         ),
     }
+    compiled = _compiled_record(args, n, predictions, truths)
     load_after = os.getloadavg()
     headline = cases["rectangle_metric_one_ground_truth_per_image"]["pairs_per_s"]
     comparison = None
@@ -155,10 +263,14 @@ def main() -> None:
         "what": "graspsr_lib.grasp rectangle protocol: exact polygon Jaccard of (N, 4, 2) corner pairs and "
         "rectangle_metric (angle < 30 deg and Jaccard > 0.25), wall time per call, single process",
         "pairs_per_s": headline,
-        "pairs_per_s_note": "rectangle_metric with one ground truth per image, wall time of the fastest repeat; "
-        "pairs_per_cpu_s (process CPU time) is less sensitive to other load on a shared machine",
+        "pairs_per_s_note": "today's rectangle_metric with one ground truth per image, wall time of the fastest "
+        "repeat; pairs_per_cpu_s (process CPU time) is less sensitive to other load on a shared machine",
         "target_pairs_per_s": TARGET_PAIRS_PER_S,
-        "meets_target": headline >= TARGET_PAIRS_PER_S,
+        "meets_target": compiled["meets_target"],
+        "meets_target_note": "by rectangle_metric_compiled (compiled.pairs_per_s, wall time of the fastest repeat, "
+        "the measure pairs_per_s uses); compiled.meets_target_cpu from process CPU time, the one to read on a "
+        "shared machine",
+        "compiled": compiled,
         "n_pairs": n,
         "repeats": args.repeats,
         "seed": args.seed,
@@ -189,7 +301,15 @@ def main() -> None:
             f"{name:>46}: {timing['pairs_per_s']:>10,.0f} pairs/s (median {timing['pairs_per_s_median']:,.0f}; "
             f"{timing['pairs_per_cpu_s']:,.0f} per CPU second)"
         )
-    print(f"target {TARGET_PAIRS_PER_S:,} pairs/s: {'met' if record['meets_target'] else 'NOT met'}; "
+    for label, mix in compiled["mixes"].items():
+        for name, timing in mix["timings"].items():
+            print(f"{label:>13} {name:>32}: {timing['pairs_per_s']:>10,.0f} pairs/s, "
+                  f"{timing['pairs_per_cpu_s']:,.0f} per CPU second")
+        print(f"{label:>13} identical booleans {mix['identical_booleans']} / {mix['pairs']} "
+              f"(flat {mix['identical_booleans_flat']}), Jaccard max difference {mix['jaccard_max_abs_difference']:.2g}")
+    print(f"JIT: {compiled['jit']}")
+    print(f"target {TARGET_PAIRS_PER_S:,} pairs/s: {'met' if record['meets_target'] else 'NOT met'} (wall), "
+          f"{'met' if compiled['meets_target_cpu'] else 'NOT met'} (CPU time); "
           f"load average {load_before[0]:.1f} -> {load_after[0]:.1f} on {os.cpu_count()} CPUs")
     if comparison is not None:
         for label, key in (("wall", "summary"), ("CPU", "cpu_summary")):

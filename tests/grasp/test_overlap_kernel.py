@@ -57,6 +57,15 @@ def test_rectangle_metric_identical_booleans(mix, threshold: float) -> None:
     assert np.array_equal(rectangle_metric_flat(predictions, truths, offsets, jaccard_threshold=threshold), expected)
 
 
+def test_thresholds_equal_to_a_fast_path_value_are_decided_on_the_careful_path(mix) -> None:
+    predictions, truths = mix
+    scores = jaccard(predictions[:50], truths[:50])
+    one_each = [truth[None] for truth in truths[:2000]]
+    for threshold in scores[(scores > 0) & (scores < 1)][:5]:
+        assert np.array_equal(rectangle_metric_compiled(predictions[:2000], one_each, jaccard_threshold=threshold),
+                              metric.rectangle_metric(predictions[:2000], one_each, jaccard_threshold=threshold))
+
+
 def test_several_ground_truths_per_image_and_angle_threshold(mix) -> None:
     predictions, truths = mix
     rng = np.random.default_rng(3)
