@@ -1,6 +1,9 @@
 """The compiled rectangle metric (overlap_kernel, metric_compiled) against today's numpy code."""
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -14,6 +17,7 @@ from graspsr_lib.grasp.metric_compiled import (
 from graspsr_lib.grasp.metric_mixes import benchmark_mix, grasps, hard_mix, near
 from graspsr_lib.grasp.overlap_kernel import jaccard_compiled
 from graspsr_lib.grasp.rectangles import grasp_to_corners, jaccard
+from graspsr_lib.paths import REPO_ROOT
 
 PAIRS = 20_000
 
@@ -149,3 +153,11 @@ def test_non_convex_quads_raise_like_numpy() -> None:
         metric.rectangle_metric(square[None], [bow_tie[None]])
     with pytest.raises(ValueError, match=r"ground_truths\[0\]\[1\]: the quad is not convex"):
         rectangle_metric_compiled(square[None], [np.stack([square, bow_tie])])
+
+
+def test_missing_numba_names_the_pin() -> None:
+    probe = "import sys; sys.modules['numba'] = None; import graspsr_lib.grasp.overlap_kernel"
+    result = subprocess.run([sys.executable, "-c", probe], cwd=REPO_ROOT, capture_output=True, text=True,
+                            env={"PYTHONPATH": str(REPO_ROOT), "PATH": ""})
+    assert result.returncode != 0
+    assert "ImportError" in result.stderr and "numba==0.68.1" in result.stderr
