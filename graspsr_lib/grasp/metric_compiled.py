@@ -148,7 +148,7 @@ def _redecide(predicted: np.ndarray, truths: np.ndarray, offsets: np.ndarray, pa
     return scores
 
 
-def _best_jaccard_compiled(predictions: np.ndarray, ground_truths: Sequence[np.ndarray], angle_threshold_deg: float,
+def best_jaccard_for_thresholds(predictions: np.ndarray, ground_truths: Sequence[np.ndarray], angle_threshold_deg: float,
                            thresholds: Sequence[float]) -> np.ndarray:
     """Per image ``(N,)`` the best Jaccard index among the ground truths within the angle threshold (0 when
     none), pairs within :data:`BORDERLINE` of one of ``thresholds`` on the careful path."""
@@ -200,7 +200,7 @@ def rectangle_metric_flat(
 
 def _best_jaccard_flat(predicted: np.ndarray, truths: np.ndarray, offsets: np.ndarray, angle_threshold_deg: float,
                        thresholds: Sequence[float]) -> np.ndarray:
-    """:func:`_best_jaccard_compiled` of checked C-contiguous float64 corners ``(N, 4, 2)``, ``(M, 4, 2)`` and
+    """:func:`best_jaccard_for_thresholds` of checked C-contiguous float64 corners ``(N, 4, 2)``, ``(M, 4, 2)`` and
     offsets ``(N + 1,)``."""
     n = predicted.shape[0]
     if n == 0:
@@ -226,7 +226,7 @@ def best_jaccard_within_angle_compiled(
     """:func:`graspsr_lib.grasp.metric.best_jaccard_within_angle` on the compiled kernel: ``(N,)`` float, the
     best Jaccard index per image among the ground truths within the angle threshold, 0 where none is."""
     _check_thresholds(None, angle_threshold_deg)
-    return _best_jaccard_compiled(predictions, ground_truths, angle_threshold_deg, ())
+    return best_jaccard_for_thresholds(predictions, ground_truths, angle_threshold_deg, ())
 
 
 def rectangle_metric_compiled(
@@ -251,7 +251,7 @@ def rectangle_metric_compiled(
         Jaccard index ``> jaccard_threshold``.
     """
     _check_thresholds(jaccard_threshold, angle_threshold_deg)
-    best = _best_jaccard_compiled(predictions, ground_truths, angle_threshold_deg, (jaccard_threshold,))
+    best = best_jaccard_for_thresholds(predictions, ground_truths, angle_threshold_deg, (jaccard_threshold,))
     return best > jaccard_threshold
 
 
@@ -266,5 +266,5 @@ def rectangle_metric_at_thresholds_compiled(
     ``(N,)`` bool from one pass."""
     for threshold in jaccard_thresholds:
         _check_thresholds(threshold, angle_threshold_deg)
-    best = _best_jaccard_compiled(predictions, ground_truths, angle_threshold_deg, tuple(jaccard_thresholds))
+    best = best_jaccard_for_thresholds(predictions, ground_truths, angle_threshold_deg, tuple(jaccard_thresholds))
     return {float(threshold): best > threshold for threshold in jaccard_thresholds}
