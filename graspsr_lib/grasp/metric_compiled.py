@@ -149,7 +149,7 @@ def _redecide(predicted: np.ndarray, truths: np.ndarray, offsets: np.ndarray, pa
 
 
 def best_jaccard_for_thresholds(predictions: np.ndarray, ground_truths: Sequence[np.ndarray], angle_threshold_deg: float,
-                           thresholds: Sequence[float]) -> np.ndarray:
+                                thresholds: Sequence[float]) -> np.ndarray:
     """Per image ``(N,)`` the best Jaccard index among the ground truths within the angle threshold (0 when
     none), pairs within :data:`BORDERLINE` of one of ``thresholds`` on the careful path."""
     return _best_jaccard_flat(*pair_up(predictions, ground_truths), angle_threshold_deg, thresholds)
