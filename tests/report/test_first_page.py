@@ -17,6 +17,7 @@ from graspsr_lib.report.budget import code_state, comparability, compare_budget,
 from graspsr_lib.report.build import report_markdown
 from graspsr_lib.report.claims import claims_frame, split_verdict
 from graspsr_lib.report.protocols import common_protocol, protocol_lines
+from graspsr_lib.report.rules import is_rule_key
 from graspsr_lib.report.results import load_notebook, load_profile
 from graspsr_lib.report.run import Run
 from graspsr_lib.runner.notebooks import discover
@@ -108,10 +109,13 @@ def test_the_default_report_is_small_and_states_each_protocol_once(default_copy:
     stated: Counter[str] = Counter()  # a line once per notebook whose common protocol holds it
     for notebook in load_profile(default_copy, ORDER).values():
         protocols = [o.get("protocol") or {} for o in notebook.manifest["outputs"]]
-        stated.update(line for line in protocol_lines(common_protocol(protocols)) if len(line) > 30)
+        stated.update(line for line in protocol_lines(common_protocol(protocols))
+                      if len(line) > 30 and not is_rule_key(line.split("`")[1] if line.startswith("- `") else ""))
+        # (a rule's text is stated once, under ## Rules, and linked from its protocol line)
     assert stated
+    lines = Counter(md.splitlines())  # whole lines: one notebook's line may begin another's (03's and 07's metric)
     for line, times in stated.items():
-        assert md.count(line) == times, line
+        assert lines[line] == times, line
     assert not re.search(r"\{\"[a-z_]+\": \{", md), "a nested protocol dictionary is printed"
 
 

@@ -10,7 +10,7 @@ from graspsr_lib.report.claims import compact_evidence, paired_evidence
 from graspsr_lib.report.first_page import collapse_scales
 from graspsr_lib.report.results import NotebookResults
 from graspsr_lib.report.rules import collect_rules, refer, rules_section
-from graspsr_lib.report.sections import beyond_section, output_section, protocol_section
+from graspsr_lib.report.sections import beyond_section, output_section, protocol_section, verdict_bullets
 
 NOISE = "'A beats B' is judged on the per-image paired differences d_i over the same images: holds when ..." * 2
 CONVERGENCE = "converged = validation PSNR gains less than 0.05 dB over the last quarter of the iterations, " * 2
@@ -91,7 +91,8 @@ def test_outputs_beyond_the_thesis_are_one_table_with_links_and_captions() -> No
         {"name": "fig_x", "files": ["fig_x.png", "fig_x.pdf"], "caption": "x" * 300},
     ]
     text = "\n".join(beyond_section([(nb, e) for e in entries]))
-    assert "| [set5_benchmark](04_div2k_sr/set5_benchmark.csv) | Mean PSNR on Set5. | 1 |" in text
+    assert "| [set5_benchmark](04_div2k_sr/set5_benchmark.csv) (verdicts below) | Mean PSNR on Set5. |" in text
+    assert "| [fig_x](04_div2k_sr/fig_x.png) | " in text  # no verdicts: no note
     assert "[fig_x](04_div2k_sr/fig_x.png)" in text and "x" * 300 not in text  # long captions are cut
     assert "EMBSR > Bicubic at x4 (Set5): holds: EMBSR - Bicubic: d = +2.000 dB (SE 0.300, n = 5)" in text
     assert NOISE not in text  # the rule is stated in ## Rules, not with each output
@@ -109,3 +110,15 @@ def test_a_not_converged_reason_is_shortened_with_its_rule_kept() -> None:
     evidence, rest = paired_evidence("DnCNN (aligned) - Registered input (no restoration): mean d = +1.724 dB, "
                                      "SE = 0.244 dB, n = 5 (rule: > 0.05 dB)")
     assert (evidence, rest) == ("+1.724 dB (SE 0.244, n = 5)", "")  # names with brackets are the pair too
+
+
+def test_many_verdicts_of_one_output_are_counted_and_the_failing_ones_named() -> None:
+    verdicts = {f"EMBSR > Bicubic at x{k}": f"holds: d = +{k}.000 dB" for k in (2, 3, 4, 8)}
+    assert verdict_bullets(verdicts, "04_div2k_sr/set5_benchmark") == [
+        f"  - EMBSR > Bicubic at x{k}: holds: d = +{k}.000 dB" for k in (2, 3, 4, 8)]  # up to 4: one bullet each
+    verdicts["EDSR > Bicubic at x2"] = "not testable at this budget: EDSR x2 not converged"
+    verdicts["EDSR+ > Bicubic at x2"] = "not testable at this budget: EDSR x2 not converged"
+    bullets = verdict_bullets(verdicts, "04_div2k_sr/set5_benchmark")
+    assert bullets == ["  - 6 verdicts, each in `04_div2k_sr/set5_benchmark.provenance.json`: holds 4; "
+                       "not testable at this budget 2",
+                       "  - not testable at this budget: EDSR > Bicubic at x2, EDSR+ > Bicubic at x2"]
