@@ -8,7 +8,9 @@
 * **Low-resolution detector**: Ours(360)'s network and training at input size ``360 / s`` (:func:`lowres_spec`):
   the project's training pipeline area-resizes its augmented 360 crop to that size (as for Ours(224)), so it is
   trained on low-resolution views of the same training images (and, for the real images, of the whole rendered
-  dataset) and tested on the camera's image.
+  dataset) and tested on the camera's image. It may train for more epochs than 03's detectors (07's
+  ``lowres_epochs``): at 20 epochs they were still learning by the convergence rule, and an epoch at 90 or 180
+  px costs a sixteenth or a quarter of one at 360.
 
 Every training is judged by :func:`graspsr_lib.grasp.convergence.convergence` (validation plateau and 20
 points over the trivial baseline on the same test images, :func:`judged`).
@@ -29,7 +31,7 @@ from graspsr_lib.grasp.cornell import CornellDataset
 from graspsr_lib.grasp.crop import CROP_SIZE_PX
 from graspsr_lib.grasp.detector_setup import DetectorSetup
 from graspsr_lib.grasp.splits import SplitIndices
-from graspsr_lib.grasp.training import DetectorSpec, LoadedImage, TrainedDetector, cached_detector
+from graspsr_lib.grasp.training import DetectorSpec, LoadedImage, TrainConfig, TrainedDetector, cached_detector
 
 
 def fold_split(setup: DetectorSetup, dataset: CornellDataset, *, k_folds: int, fold: int) -> SplitIndices:
@@ -47,22 +49,30 @@ def lowres_spec(setup: DetectorSetup, scale: int, row: ex.RowSpec = ex.OURS_360)
     return dataclasses.replace(setup.transfer_spec(row), input_size=CROP_SIZE_PX // scale)
 
 
+def with_epochs(config: TrainConfig, epochs: int) -> TrainConfig:
+    """``config`` with ``epochs`` passes (0: unchanged); the learning-rate schedule stretches with it."""
+    if epochs < 0:
+        raise ValueError(f"epochs = {epochs}: expected >= 0 (0 keeps the training config's {config.epochs})")
+    return dataclasses.replace(config, epochs=epochs) if epochs else config
+
+
 def fold_detector(setup: DetectorSetup, spec: DetectorSpec, dataset: CornellDataset, split: SplitIndices,
-                  images: dict[int, LoadedImage], cache_root: Cache | Path, *, progress: bool = True
-                  ) -> TrainedDetector:
-    """``spec`` trained with 03's fold training config on ``split``'s training and validation parts (cached;
-    for Ours(360) this is 03's fold model)."""
-    return cached_detector(spec, setup.config, dataset, split.train, split.val, cache_root, images=images,
-                           device=setup.device, progress=progress)
+                  images: dict[int, LoadedImage], cache_root: Cache | Path, *, epochs: int = 0,
+                  progress: bool = True) -> TrainedDetector:
+    """``spec`` trained with 03's fold training config (``epochs`` passes instead when > 0) on ``split``'s
+    training and validation parts (cached; for Ours(360) at 03's epochs this is 03's fold model)."""
+    return cached_detector(spec, with_epochs(setup.config, epochs), dataset, split.train, split.val, cache_root,
+                           images=images, device=setup.device, progress=progress)
 
 
 def whole_dataset_detector(setup: DetectorSetup, spec: DetectorSpec, dataset: CornellDataset,
-                           images: dict[int, LoadedImage], cache_root: Cache | Path, *, progress: bool = True
-                           ) -> TrainedDetector:
-    """``spec`` trained like 03's transfer detectors (whole ``dataset``, 03's transfer config), cached."""
+                           images: dict[int, LoadedImage], cache_root: Cache | Path, *, epochs: int = 0,
+                           progress: bool = True) -> TrainedDetector:
+    """``spec`` trained like 03's transfer detectors (whole ``dataset``, 03's transfer config, ``epochs``
+    passes instead when > 0), cached."""
     parts = setup.transfer_split(dataset)
-    return cached_detector(spec, setup.transfer_config, dataset, parts.train, parts.val, cache_root, images=images,
-                           device=setup.device, progress=progress)
+    return cached_detector(spec, with_epochs(setup.transfer_config, epochs), dataset, parts.train, parts.val,
+                           cache_root, images=images, device=setup.device, progress=progress)
 
 
 class Judged(NamedTuple):

@@ -43,4 +43,5 @@ notebooks:
     max_test_images: 60  # 60 rendered test images, the 49 real ones (the evaluation is the budget's largest part)
     ensemble_images: 10
     rendered_sr_iterations: 1000
+    lowres_epochs: 40  # at 20 (03's) the 90 and 180 px detectors were still learning by the rule
     robot_repetitions: 5

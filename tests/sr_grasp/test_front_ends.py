@@ -77,6 +77,17 @@ def test_lowres_detector_is_ours360_at_the_camera_size() -> None:
         dt.lowres_spec(setup, 3)
 
 
+def test_lowres_epochs_change_only_the_epochs() -> None:
+    setup = DetectorSetup.from_parameters(notebook_parameters(TRAINING_NOTEBOOK, "smoke"))
+    longer = dt.with_epochs(setup.config, 40)
+    assert longer.epochs == 40 and setup.config.epochs != 40
+    assert {k: v for k, v in longer.as_dict().items() if k != "epochs"} == {
+        k: v for k, v in setup.config.as_dict().items() if k != "epochs"}
+    assert dt.with_epochs(setup.config, 0) is setup.config
+    with pytest.raises(ValueError, match="expected >= 0"):
+        dt.with_epochs(setup.config, -1)
+
+
 def test_dry_run_photographs_fit_every_profile() -> None:
     """The paper profile asks 04 for 10 evaluation images; a dry run takes 04's one-image dry-run data instead."""
     data = photo_sr.photo_data(notebook_parameters(photo_sr.SR_NOTEBOOK, "paper"), None, dry_run=True)
