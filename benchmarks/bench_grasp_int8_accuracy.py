@@ -1,10 +1,20 @@
 """Accuracy change from int8: the transfer Ours(360) detector, ONNX Runtime fp32 against its int8 copy, on >= 500
 held-out images.
 
-int8 is post-training static quantisation (:func:`graspsr_lib.grasp.export.quantize_detector_int8`: ONNX
-Runtime ``quantize_static``, QDQ, per-channel int8 weights, uint8 activations, MinMax calibration) of the
-detector notebook 03 trains on the whole rendered dataset (``results/<profile>/03_cornell_grasp_detection/
-ours360.pt``), calibrated on ``--calibration-images`` images of that dataset (the images it trained on).
+int8 is post-training static quantisation (:func:`graspsr_lib.grasp.quantise.quantise_detector`: ONNX Runtime
+``quantize_static``, QDQ, per-channel int8 weights) of the detector notebook 03 trains on the whole rendered
+dataset, calibrated on ``--calibration-images`` images of that dataset (the images it trained on). The detector
+is, with ``--from-cache``, the transfer Ours(360) of the current code read (never trained) from the model cache
+``--model-cache`` under the key 03 computes with the profile's parameters
+(:meth:`~graspsr_lib.grasp.detector_setup.DetectorSetup.transfer_key`); else ``--checkpoint`` or the profile's
+committed ``results/<profile>/03_cornell_grasp_detection/ours360.pt``.
+
+The quantisation recipe is chosen on training images only: every :data:`CANDIDATES` recipe is calibrated on the
+same seeded draw of training images and compared with fp32 on ``--selection-images`` other training images
+(seed 1, none of them calibration images); the chosen one (:func:`choose`: the highest top-1 agreement with
+fp32, then the smallest accuracy loss at Jaccard 25%, then the earlier candidate) is the one measured on the
+held-out images, and the record keeps every candidate's numbers (``selection``). ``--config NAME`` skips the
+selection and uses that candidate.
 
 The evaluation images are ones no model was trained on:
 
@@ -17,7 +27,7 @@ The evaluation images are ones no model was trained on:
 an idle machine, far longer on a loaded one): then fewer than :data:`MIN_IMAGES` images are held out and the
 record says so. ``--training-images N`` adds a separate, clearly labelled numerical comparison on ``N``
 images the detector trained on (the same model and inputs in two precisions, as the bf16 benchmark does);
-it never counts towards the held-out target.
+it never counts towards the held-out target (the selection images are reported the same way).
 
 Each image goes through the label-free evaluation crop; the top-1 grasp is scored by the rectangle metric at
 Jaccard 25/30/35/40%, once with the fp32 graph and once with the int8 graph, both in ONNX Runtime on
@@ -28,9 +38,9 @@ int8 is *offered* only on a CPU with VNNI (``avx512_vnni`` / ``avx_vnni`` / AMX-
 emulated kernels, and the record says that the speed claim cannot be checked on this CPU.
 
 Writes ``results/benchmarks/grasp_int8_accuracy.json``.
-Run: ``.venv/bin/python benchmarks/bench_grasp_int8_accuracy.py [--profile default] [--checkpoint PATH]
-[--calibration-images 64] [--max-images N] [--threads 2] [--no-build] [--heldout rendered|real]
-[--training-images N]``.
+Run: ``.venv/bin/python benchmarks/bench_grasp_int8_accuracy.py [--profile default] [--from-cache]
+[--model-cache DIR] [--checkpoint PATH] [--calibration-images 128] [--selection-images 80] [--config NAME]
+[--max-images N] [--threads 2] [--no-build] [--heldout rendered|real] [--training-images N]``.
 """
 from __future__ import annotations
 
@@ -51,11 +61,16 @@ from graspsr_lib.common.cpu import cpu_capabilities
 from graspsr_lib.common.roofline import gemm_limit_gflops, limit_context
 from graspsr_lib.grasp.cornell import CornellDataset, find_cornell_root, load_cornell
 from graspsr_lib.grasp.crop import CroppedSample
+from graspsr_lib.common.cache import Cache
+from graspsr_lib.grasp import experiments as ex
 from graspsr_lib.grasp.detect import TRAINING_NOTEBOOK, default_checkpoint, load_committed_detector
-from graspsr_lib.grasp.export import OnnxDetector, export_detector, int8_refusal, quantize_detector_int8
+from graspsr_lib.grasp.detector_setup import DetectorSetup
+from graspsr_lib.grasp.export import OnnxDetector, export_detector, int8_refusal
+from graspsr_lib.grasp.quantise import HEAD, QuantConfig, float_conv_nodes, input_digest, quantise_detector
 from graspsr_lib.grasp.metric import THESIS_JACCARD_THRESHOLDS, rectangle_metric_at_thresholds
 from graspsr_lib.grasp.training import accuracy, evaluation_samples, load_images, network_input
 from graspsr_lib.robot.rendered_dataset import RenderedDatasetParams, build_rendered_dataset, is_built
+from graspsr_lib.runner.profiles import notebook_parameters
 
 NAME = "grasp_int8_accuracy"
 TARGET_LOSS_POINTS = 1.0
@@ -66,6 +81,18 @@ HELDOUT = dataclasses.replace(RenderedDatasetParams.default(), seed=1, n_objects
 """The held-out rendered dataset: the default one's settings with seed 1 and 170 objects (about 630 views,
 no clutter scenes), so that >= 500 views remain once the objects shared with the training dataset are removed."""
 BATCH = 8
+FUSE = ("/features/fuse/conv/Conv", "/features/fuse/act/LeakyRelu")
+"""The last trunk convolution and its activation (their output is the detection head's input)."""
+CANDIDATES: tuple[QuantConfig, ...] = (
+    QuantConfig("minmax_all"),
+    QuantConfig("minmax_head_float", exclude=(HEAD,)),
+    QuantConfig("minmax_head_float_reduce_range", exclude=(HEAD,), reduce_range=True),
+    QuantConfig("minmax_head_fuse_float", exclude=(HEAD, *FUSE)),
+    QuantConfig("percentile_head_float", calibration="percentile", percentile=99.999, exclude=(HEAD,)),
+    QuantConfig("percentile_head_float_reduce_range", calibration="percentile", percentile=99.999, exclude=(HEAD,),
+                reduce_range=True),
+)
+"""The recipes compared on training images (``minmax_all`` is the recipe of ``export.quantize_detector_int8``)."""
 
 
 def mesh_source(object_name: str) -> str:
@@ -90,7 +117,15 @@ def heldout_indices(heldout: CornellDataset, seen: set[str]) -> list[int]:
 
 def top1(detector: OnnxDetector, samples: list[CroppedSample], channels: str) -> tuple[np.ndarray, float]:
     """Top-1 grasps ``(N, 5)`` (crop pixels) of ``samples`` and the seconds per image (batches of :data:`BATCH`)."""
-    out, seconds = [], 0.0
+    grasps, _, seconds = top1_indexed(detector, samples, channels)
+    return grasps, seconds
+
+
+def top1_indexed(detector: OnnxDetector, samples: list[CroppedSample],
+                 channels: str) -> tuple[np.ndarray, np.ndarray, float]:
+    """Top-1 grasps ``(N, 5)`` (crop pixels), their flat prediction indices ``(N,)`` (cell and anchor) and
+    the seconds per image (batches of :data:`BATCH`)."""
+    out, index, seconds = [], [], 0.0
     for start in range(0, len(samples), BATCH):
         x = torch.from_numpy(np.stack([network_input(s, channels) for s in samples[start:start + BATCH]]))
         tic = time.perf_counter()
@@ -99,7 +134,9 @@ def top1(detector: OnnxDetector, samples: list[CroppedSample], channels: str) ->
         decoded = detector.decode(raw.float())
         best = decoded.probability.argmax(dim=1)
         out.append(decoded.grasps[torch.arange(len(best)), best].double().numpy())
-    return (np.concatenate(out) if out else np.zeros((0, 5))), seconds / max(len(samples), 1)
+        index.append(best.numpy())
+    return ((np.concatenate(out) if out else np.zeros((0, 5))), (np.concatenate(index) if index else np.zeros(0, int)),
+            seconds / max(len(samples), 1))
 
 
 def compare(fp32: np.ndarray, int8: np.ndarray, samples: list[CroppedSample]) -> dict[str, Any]:
@@ -122,11 +159,76 @@ def compare(fp32: np.ndarray, int8: np.ndarray, samples: list[CroppedSample]) ->
             "centre_shift_px_max": float(shift.max()) if len(shift) else float("nan")}
 
 
-def main() -> None:
+def choose(selection: dict[str, dict[str, Any]]) -> str:
+    """The chosen candidate of ``selection`` (name -> its training-image comparison with ``top1_agreement``
+    and ``by_threshold``): the highest top-1 agreement with fp32, then the smallest loss at Jaccard 25%, then
+    the earliest (the dict's order). ``ValueError`` for an empty ``selection``."""
+    if not selection:
+        raise ValueError("selection: expected at least one candidate's results")
+    key = f"{int(round(100 * TARGET_THRESHOLD))}"
+    order = list(selection)
+    return min(order, key=lambda n: (-selection[n]["top1_agreement"],
+                                     -selection[n]["by_threshold"][key]["change_points"], order.index(n)))
+
+
+@dataclasses.dataclass(frozen=True)
+class Loaded:
+    """The detector measured: model, where it came from (for the record) and the warnings about it."""
+
+    model: Any
+    source: dict[str, Any]
+    warnings: list[str]
+    checkpoint: Path
+    extra: dict[str, Any] | None
+
+
+def load_detector(args: argparse.Namespace, training: Any) -> Loaded:
+    """The transfer Ours(360) from the model cache by the key of the current code (``--from-cache``), else the
+    checkpoint file. ``LookupError`` naming the key and the cache when it is absent (never trained here)."""
+    if args.from_cache:
+        setup = DetectorSetup.from_parameters(notebook_parameters(TRAINING_NOTEBOOK, args.profile))
+        key = setup.transfer_key(ex.OURS_360, training)
+        cache = Cache(args.model_cache) if args.model_cache is not None else Cache()
+        entry = cache.lookup(key)
+        if entry is None:
+            raise LookupError(f"Ours(360): no transfer detector in the model cache {cache.root} under key {key.short} "
+                              f"(the key {TRAINING_NOTEBOOK} gives it with profile {args.profile!r}); run `graspsr run "
+                              f"{TRAINING_NOTEBOOK} --profile {args.profile}` first, or pass --model-cache")
+        checkpoint = entry / "model.pt"
+        loaded = load_committed_detector(checkpoint)
+        return Loaded(loaded.model, {"from": "model cache", "cache_key": key.short, "cache_kind": key.kind,
+                                     "row": ex.OURS_360.label(), "profile": args.profile,
+                                     "training_notebook": TRAINING_NOTEBOOK},
+                      loaded.warnings, checkpoint, loaded.extra)
+    checkpoint = args.checkpoint or default_checkpoint(args.profile)
+    if not checkpoint.is_file():
+        raise FileNotFoundError(f"no detector checkpoint at {checkpoint}: run `graspsr run {TRAINING_NOTEBOOK} "
+                                f"--profile {args.profile}` first, or pass --checkpoint or --from-cache")
+    loaded = load_committed_detector(checkpoint)
+    return Loaded(loaded.model, {"from": "checkpoint file", "checkpoint": paths.display_path(checkpoint)},
+                  loaded.warnings, checkpoint, loaded.extra)
+
+
+def ranges_key(config: QuantConfig) -> str:
+    """Which calibration ranges ``config`` shares with the others (method, percentile, symmetry)."""
+    return f"{config.calibration}_{config.percentile if config.calibration == 'percentile' else ''}_" \
+           f"{int(config.activation_symmetric)}"
+
+
+def parse_args() -> argparse.Namespace:
+    """The command line (see the module docstring)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--profile", default="default", help="profile whose notebook-03 checkpoint is read")
+    parser.add_argument("--profile", default="default", help="profile whose notebook-03 detector is read")
+    parser.add_argument("--from-cache", action="store_true",
+                        help="read 03's transfer Ours(360) from the model cache by the current code's key")
+    parser.add_argument("--model-cache", type=Path, default=None,
+                        help="model cache root for --from-cache (default: the cache folder); only read")
     parser.add_argument("--checkpoint", type=Path, default=None, help="detector checkpoint (default: the profile's)")
-    parser.add_argument("--calibration-images", type=int, default=64, help="training images for calibration")
+    parser.add_argument("--calibration-images", type=int, default=128, help="training images for calibration")
+    parser.add_argument("--selection-images", type=int, default=80,
+                        help="other training images on which the recipe is chosen")
+    parser.add_argument("--config", choices=[c.name for c in CANDIDATES], default=None,
+                        help="use this recipe without the selection")
     parser.add_argument("--max-images", type=int, default=None, help="at most this many images per set (quick check)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--no-build", action="store_true", help="fail instead of rendering the held-out dataset")
@@ -135,27 +237,35 @@ def main() -> None:
     parser.add_argument("--training-images", type=int, default=0,
                         help="also compare on this many training images (numerical check, not held out)")
     args = parser.parse_args()
-    if args.threads < 1 or args.calibration_images < 1 or (args.max_images is not None and args.max_images < 1):
-        parser.error("--threads, --calibration-images and --max-images must be at least 1")
+    if args.threads < 1 or args.calibration_images < 1 or args.selection_images < 1 or \
+            (args.max_images is not None and args.max_images < 1):
+        parser.error("--threads, --calibration-images, --selection-images and --max-images must be at least 1")
+    if args.from_cache and args.checkpoint is not None:
+        parser.error("--from-cache and --checkpoint: give one of them")
+    return args
+
+
+def main() -> None:
+    args = parse_args()
     torch.set_num_threads(args.threads)
-    checkpoint = args.checkpoint or default_checkpoint(args.profile)
-    if not checkpoint.is_file():
-        parser.error(f"no detector checkpoint at {checkpoint}: run `graspsr run {TRAINING_NOTEBOOK} --profile "
-                     f"{args.profile}` first, or pass --checkpoint")
-    loaded = load_committed_detector(checkpoint)
-    config = loaded.model.config
-    if config.channels != "rgb":
-        parser.error(f"{checkpoint}: the exported graph takes RGB; this detector is {config.channels.upper()}")
-    size = config.input_size[0]
+    cpu_start = time.process_time()
     training_params = RenderedDatasetParams.default()
     if not is_built(training_params):
-        parser.error("the default rendered dataset (the detector's training images, for calibration) is not in the "
-                     "cache: build it with `graspsr data build --size default`")
+        raise SystemExit("the default rendered dataset (the detector's training images, for calibration) is not in "
+                         "the cache: build it with `graspsr data build --size default`")
     use_rendered = args.heldout == "rendered"
     if use_rendered and args.no_build and not is_built(HELDOUT):
-        parser.error("the held-out rendered dataset is not in the cache (run without --no-build to render it, "
-                     "or pass --heldout real)")
+        raise SystemExit("the held-out rendered dataset is not in the cache (run without --no-build to render it, "
+                         "or pass --heldout real)")
     training = load_cornell(build_rendered_dataset(training_params, progress=False))
+    try:
+        loaded = load_detector(args, training)
+    except (LookupError, FileNotFoundError) as error:
+        raise SystemExit(f"bench_grasp_int8_accuracy: {error}") from None
+    config = loaded.model.config
+    if config.channels != "rgb":
+        raise SystemExit(f"{loaded.checkpoint}: the exported graph takes RGB; this detector is {config.channels.upper()}")
+    size = config.input_size[0]
     heldout = load_cornell(build_rendered_dataset(HELDOUT, progress=True)) if use_rendered else None
 
     # Calibration: a seeded draw of the training images, through the same label-free evaluation crop.
@@ -163,6 +273,11 @@ def main() -> None:
     picked = sorted(rng.choice(len(training), size=min(args.calibration_images, len(training)), replace=False))
     calibration = [network_input(s, "rgb") for s in evaluation_samples(
         load_images(training, picked, depth=False, progress=False), size)]
+    # Selection: other training images (seed 1), never calibration images and never held-out ones.
+    unpicked = [i for i in range(len(training)) if i not in set(picked)]
+    chosen_ids = sorted(np.random.default_rng(1).choice(unpicked, min(args.selection_images, len(unpicked)),
+                                                        replace=False))
+    selection_samples = evaluation_samples(load_images(training, chosen_ids, depth=False, progress=False), size)
 
     seen = training_sources(training)
     kept = heldout_indices(heldout, seen) if heldout is not None else []
@@ -171,35 +286,57 @@ def main() -> None:
     if real_root is not None:
         real = load_cornell(real_root)
         sets["real"] = (real_root, real, list(range(len(real))))
+    heldout_samples = {}
+    for name, (root, dataset, indices) in sets.items():
+        indices = indices if args.max_images is None else indices[:args.max_images]
+        heldout_samples[name] = evaluation_samples(load_images(dataset, indices, depth=False, progress=False), size)
+    heldout_digests = {input_digest(network_input(s, "rgb")) for samples in heldout_samples.values() for s in samples}
     caps = cpu_capabilities()
     refusal = int8_refusal(allow_slow=False, caps=caps)
     load_before = os.getloadavg()
+    candidates = [c for c in CANDIDATES if args.config is None or c.name == args.config]
     with tempfile.TemporaryDirectory(prefix="graspsr_int8_") as folder:
-        fp32_path = export_detector(loaded.model, Path(folder) / "detector.onnx", checkpoint=checkpoint).onnx
-        tic = time.perf_counter()
-        int8_path = quantize_detector_int8(fp32_path, calibration, Path(folder) / "detector_int8.onnx",
-                                           allow_slow=True, caps=caps)
-        quantise_seconds = time.perf_counter() - tic
+        fp32_path = export_detector(loaded.model, Path(folder) / "detector.onnx", checkpoint=loaded.checkpoint,
+                                    extra=loaded.extra).onnx
         fp32_detector = OnnxDetector(fp32_path, "onnxruntime", threads=args.threads)
-        int8_detector = OnnxDetector(int8_path, "onnxruntime", threads=args.threads)
+        sel_fp32, sel_fp32_index, sel_fp32_s = top1_indexed(fp32_detector, selection_samples, "rgb")
+        selection, int8_paths, quantise_seconds = {}, {}, {}
+        for candidate in candidates:
+            tic = time.process_time()
+            int8_paths[candidate.name] = quantise_detector(
+                fp32_path, calibration, Path(folder) / f"{candidate.name}.onnx", candidate,
+                heldout_digests=heldout_digests, allow_slow=True, caps=caps,
+                ranges_cache=Path(folder) / f"ranges_{ranges_key(candidate)}.json")
+            quantise_seconds[candidate.name] = time.process_time() - tic
+            detector = OnnxDetector(int8_paths[candidate.name], "onnxruntime", threads=args.threads)
+            grasps, index, seconds = top1_indexed(detector, selection_samples, "rgb")
+            selection[candidate.name] = {
+                "config": candidate.as_dict(), "describe": candidate.describe(),
+                "float_convolutions": float_conv_nodes(int8_paths[candidate.name]),
+                "top1_agreement": float(np.mean(index == sel_fp32_index)) if len(index) else float("nan"),
+                "seconds_per_image_int8": seconds, "quantise_cpu_seconds": quantise_seconds[candidate.name],
+                **compare(sel_fp32, grasps, selection_samples)}
+            print(f"  candidate {candidate.name}: top-1 agreement {selection[candidate.name]['top1_agreement']:.3f}, "
+                  f"change at 25% {selection[candidate.name]['by_threshold']['25']['change_points']:+.2f} points",
+                  flush=True)
+        chosen = choose(selection) if args.config is None else args.config
+        chosen_config = next(c for c in candidates if c.name == chosen)
+        int8_detector = OnnxDetector(int8_paths[chosen], "onnxruntime", threads=args.threads)
         per_set, all_fp32, all_int8, all_samples, timing = {}, [], [], [], {"fp32": [], "int8": []}
         seen_set = None
         if args.training_images:
-            unpicked = [i for i in range(len(training)) if i not in set(picked)]
-            chosen = sorted(np.random.default_rng(1).choice(unpicked, min(args.training_images, len(unpicked)),
-                                                            replace=False))
-            samples = evaluation_samples(load_images(training, chosen, depth=False, progress=False), size)
+            rest = [i for i in unpicked if i not in set(chosen_ids)]
+            extra_ids = sorted(np.random.default_rng(2).choice(rest, min(args.training_images, len(rest)),
+                                                               replace=False))
+            samples = evaluation_samples(load_images(training, extra_ids, depth=False, progress=False), size)
             fp32, fp32_s = top1(fp32_detector, samples, "rgb")
             int8, int8_s = top1(int8_detector, samples, "rgb")
-            seen_set = {"what": "training images of the detector (not the calibration ones): a numerical "
-                                "comparison, NOT held out, not counted in the target",
+            seen_set = {"what": "training images of the detector (neither calibration nor selection ones): a "
+                                "numerical comparison, NOT held out, not counted in the target",
                         "root": paths.display_path(training.root), "seconds_per_image_fp32": fp32_s,
                         "seconds_per_image_int8": int8_s, **compare(fp32, int8, samples)}
-            timing["fp32"].append((fp32_s, len(samples)))
-            timing["int8"].append((int8_s, len(samples)))
-        for name, (root, dataset, indices) in sets.items():
-            indices = indices if args.max_images is None else indices[:args.max_images]
-            samples = evaluation_samples(load_images(dataset, indices, depth=False, progress=False), size)
+        for name, (root, dataset, _) in sets.items():
+            samples = heldout_samples[name]
             fp32, fp32_s = top1(fp32_detector, samples, "rgb")
             int8, int8_s = top1(int8_detector, samples, "rgb")
             per_set[name] = {"root": paths.display_path(root), "images_in_dataset": len(dataset),
@@ -217,11 +354,23 @@ def main() -> None:
     mean_s = {k: sum(s * n for s, n in v) / max(sum(n for _, n in v), 1) for k, v in timing.items()}
     record = {
         "description": __doc__.splitlines()[0] + " " + __doc__.splitlines()[1],
-        "checkpoint": paths.display_path(checkpoint), "detector": config.describe(),
+        "detector_source": loaded.source,
+        "checkpoint": paths.display_path(loaded.checkpoint), "detector": config.describe(),
         "weights_warnings": loaded.warnings,
-        "quantisation": "ONNX Runtime quantize_static, QDQ, per-channel int8 weights, uint8 activations, MinMax",
+        "quantisation": chosen_config.describe(),
+        "quantisation_config": chosen_config.as_dict(),
         "calibration": {"dataset": "default rendered dataset (the detector's training images)",
-                        "images": len(calibration), "seed": 0},
+                        "images": len(calibration), "seed": 0,
+                        "heldout_overlap_checked": "no calibration input's sha256 is a held-out input's "
+                                                   f"({len(heldout_digests)} held-out inputs)"},
+        "selection": {"rule": "highest top-1 agreement (same cell and anchor) with fp32 on the selection images, "
+                              "then smallest loss at Jaccard 25%, then the earlier candidate; training images only",
+                      "images": len(selection_samples), "seed": 1,
+                      "root": paths.display_path(training.root),
+                      "what": "training images of the detector, not calibration images, not held out",
+                      "fp32_seconds_per_image": sel_fp32_s,
+                      "chosen": chosen, "chosen_by": "selection" if args.config is None else "--config",
+                      "candidates": selection},
         "heldout_choice": args.heldout,
         "heldout_dataset": ({"params": dataclasses.asdict(HELDOUT),
                              "rule": "views of objects whose source mesh is in the training dataset removed",
@@ -233,10 +382,13 @@ def main() -> None:
                     "images without a positive in the crop not scored; fp32 and int8 graphs both in ONNX Runtime",
         "n_images": overall["n_images"], "min_images": MIN_IMAGES, "enough_images": overall["n_images"] >= MIN_IMAGES,
         "target": f"int8 loses at most {TARGET_LOSS_POINTS} point at Jaccard {TARGET_THRESHOLD:.0%} (all images)",
-        "loss_points_at_25": loss, "target_met": bool(loss <= TARGET_LOSS_POINTS),
+        "loss_points_at_25": loss, "target_met": bool(loss <= TARGET_LOSS_POINTS and overall["n_images"] >= MIN_IMAGES),
+        "loss_within_target_on_these_images": bool(loss <= TARGET_LOSS_POINTS),
         "all": overall, "sets": per_set,
         "seconds_per_image": mean_s, "int8_speedup_over_fp32": mean_s["fp32"] / mean_s["int8"],
-        "quantise_seconds": quantise_seconds, "onnxruntime_threads": args.threads,
+        "quantise_cpu_seconds": quantise_seconds, "process_cpu_seconds": time.process_time() - cpu_start,
+        "onnxruntime_threads": args.threads,
+        "cpu": caps.as_record() if hasattr(caps, "as_record") else str(caps),
         "int8_offered_here": refusal is None, "int8_refusal": refusal,
         "speed_claim_checkable_here": refusal is None,
         "speed_note": ("this CPU has VNNI: the int8 timings are the real kernels" if refusal is None else
@@ -249,14 +401,15 @@ def main() -> None:
     }
     out = write_benchmark(NAME, record)
     counts = ", ".join(f"{name}: {entry['n_images']}" for name, entry in per_set.items())
+    print(f"chosen recipe {chosen}: {chosen_config.describe()}")
     print(f"{overall['n_images']} held-out images ({counts}), {overall['unscorable']} unscorable")
     for t, v in overall["by_threshold"].items():
         print(f"  Jaccard {t}%: fp32 {v['fp32_accuracy']:.2f}  int8 {v['int8_accuracy']:.2f}  "
               f"change {v['change_points']:+.2f} points  (lost {v['images_lost']}, gained {v['images_gained']})")
     print(f"per image: fp32 {1e3 * mean_s['fp32']:.1f} ms, int8 {1e3 * mean_s['int8']:.1f} ms "
           f"({record['int8_speedup_over_fp32']:.2f}x); {record['speed_note']}")
-    print(f"target (loss <= {TARGET_LOSS_POINTS} point at 25%): {'met' if record['target_met'] else 'NOT met'}; "
-          f"{'enough' if record['enough_images'] else 'FEWER than'} {MIN_IMAGES} images")
+    print(f"target (loss <= {TARGET_LOSS_POINTS} point at 25% on >= {MIN_IMAGES} images): "
+          f"{'met' if record['target_met'] else 'NOT met'}; {overall['n_images']} images")
     print(f"wrote {out}")
 
 
