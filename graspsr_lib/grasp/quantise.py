@@ -133,16 +133,15 @@ def resolve_exclude(onnx_path: Path, exclude: Sequence[str]) -> list[str]:
 
 
 def float_conv_nodes(onnx_path: Path) -> list[str]:
-    """Convolutions of a QDQ graph that run in float: their weight is a float tensor (not the output of a
-    ``DequantizeLinear``) and their output is not quantised (no ``QuantizeLinear`` reads it). Their input
-    activation may still pass through the Q/DQ pair of the node producing it."""
+    """Convolutions of a QDQ graph that run in float: their weight is a float tensor, not the output of a
+    ``DequantizeLinear`` (a quantised convolution reads a dequantised int8 weight). Their input and output
+    tensors may still pass through the Q/DQ pairs of the quantised nodes around them."""
     import onnx
 
     graph = onnx.load(str(onnx_path), load_external_data=False).graph
     producer = {out: node.op_type for node in graph.node for out in node.output}
-    quantised = {t for node in graph.node if node.op_type == "QuantizeLinear" for t in node.input[:1]}
     return [node.name for node in graph.node if node.op_type == "Conv"
-            and producer.get(node.input[1]) != "DequantizeLinear" and node.output[0] not in quantised]
+            and producer.get(node.input[1]) != "DequantizeLinear"]
 
 
 @dataclass
