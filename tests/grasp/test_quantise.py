@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -164,7 +165,11 @@ def _bench():
     spec = importlib.util.spec_from_file_location("bench_int8", paths.REPO_ROOT / "benchmarks" /
                                                   "bench_grasp_int8_accuracy.py")
     module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    sys.modules[spec.name] = module  # its dataclasses look their module up there
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        del sys.modules[spec.name]
     return module
 
 
