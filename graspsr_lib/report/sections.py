@@ -162,7 +162,7 @@ def output_section(notebook: NotebookResults, entry: dict[str, Any], common: dic
 #: An output's protocol changes are cut after this many characters (whole in its ``.provenance.json``).
 MAX_CHANGES_LINE = 300
 #: Captions in the beyond-the-thesis table are cut after this many characters (whole in the manifest).
-MAX_CAPTION = 64
+MAX_CAPTION = 60
 #: An output with more verdicts than this is summarised in the beyond-the-thesis section: counts per verdict
 #: word, and the claims whose verdict is not "holds" by name (every verdict is in its ``.provenance.json``).
 MAX_VERDICT_BULLETS = 4
