@@ -27,6 +27,8 @@ from graspsr_lib.grasp.metric import (
     STANDARD_ANGLE_THRESHOLD_DEG,
     STANDARD_JACCARD_THRESHOLD,
     THESIS_JACCARD_THRESHOLDS,
+    _check_thresholds,  # the numpy metric's own checks and stacking: same messages, same accepted forms
+    _stack_uniform,
     as_rectangle_corners,
 )
 from graspsr_lib.grasp.overlap_kernel import ANGLE_BORDERLINE, metric_pairs, non_convex
@@ -36,14 +38,6 @@ _SHAPE = operator.attrgetter("shape")
 _DTYPE = operator.attrgetter("dtype")
 _FLOAT64 = np.dtype(np.float64)
 _ONE_RECTANGLE = (1, 4, 2)
-
-
-def _check_thresholds(jaccard_threshold: float | None, angle_threshold_deg: float) -> None:
-    """``ValueError`` (the messages of :mod:`graspsr_lib.grasp.metric`) for a threshold out of range."""
-    if jaccard_threshold is not None and not 0.0 <= jaccard_threshold < 1.0:
-        raise ValueError(f"jaccard_threshold: expected a fraction in [0, 1), got {jaccard_threshold}")
-    if not 0.0 < angle_threshold_deg <= 90.0:
-        raise ValueError(f"angle_threshold_deg: expected degrees in (0, 90], got {angle_threshold_deg}")
 
 
 def _stack_corner_arrays(ground_truths: Sequence[np.ndarray], n: int) -> tuple[np.ndarray, np.ndarray] | None:
@@ -68,24 +62,6 @@ def _stack_corner_arrays(ground_truths: Sequence[np.ndarray], n: int) -> tuple[n
     offsets = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.fromiter(map(len, ground_truths), dtype=np.int64, count=n), out=offsets[1:])
     return stacked, offsets
-
-
-def _stack_uniform(ground_truths: Sequence[np.ndarray]) -> np.ndarray | None:
-    """All ground truths as corners ``(M, 4, 2)`` when they concatenate in one valid form (as the numpy
-    code: ``same_kind`` casting to float64, corners or grasps, finite), else ``None``."""
-    if len(ground_truths) == 0:
-        return np.zeros((0, 4, 2))
-    try:
-        stacked = np.concatenate(ground_truths, dtype=np.float64, casting="same_kind")
-    except (ValueError, TypeError):
-        return None
-    if not np.isfinite(stacked).all():
-        return None
-    if stacked.ndim == 3 and stacked.shape[1:] == (4, 2):
-        return stacked
-    if stacked.ndim == 2 and stacked.shape[1] == 5:
-        return as_rectangle_corners(stacked, "ground_truths")
-    return None
 
 
 def _stack_any(ground_truths: Sequence[np.ndarray], n: int) -> tuple[np.ndarray, np.ndarray]:
