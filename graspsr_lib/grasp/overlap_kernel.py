@@ -30,7 +30,7 @@ except ImportError as error:  # pragma: no cover - exercised only without numba 
     ) from error
 
 from graspsr_lib.grasp.overlap import NEAR, SMALL_AREA
-from graspsr_lib.grasp.rectangles import jaccard_careful
+from graspsr_lib.grasp.rectangles import _as_corners, jaccard_careful  # rectangles.jaccard's checks and messages
 
 UNSETTLED = 1
 """Flag of :func:`metric_pairs`: the pair needs the careful path (non-convex, near-degenerate or touching)."""
@@ -239,20 +239,6 @@ def metric_pairs(predictions: np.ndarray, truths: np.ndarray, offsets: np.ndarra
     return flagged
 
 
-def as_corners(values: np.ndarray, name: str) -> np.ndarray:
-    """``values`` as finite float64 corners ``(..., 4, 2)`` px; ``ValueError`` naming ``name`` otherwise
-    (the messages of :func:`graspsr_lib.grasp.rectangles.jaccard`)."""
-    array = np.asarray(values, dtype=np.float64)
-    if array.ndim < 2 or array.shape[-2:] != (4, 2):
-        raise ValueError(f"{name}: expected shape (..., 4, 2) corners [x, y] in pixels, got {array.shape}")
-    if not np.isfinite(array).all():
-        bad = np.argwhere(~np.isfinite(array))[0]
-        raise ValueError(
-            f"{name}: expected finite values, got {array[tuple(bad)]} at index {tuple(int(i) for i in bad)}"
-        )
-    return array
-
-
 def non_convex(quads: np.ndarray) -> np.ndarray:
     """``(n,)`` whether quads ``(n, 4, 2)`` turn both ways by more than 1e-9 of the product of the edge
     lengths (the careful path's test: such a quad raises there; zero-area quads pass)."""
@@ -277,7 +263,7 @@ def jaccard_compiled(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         from :func:`~graspsr_lib.grasp.rectangles.jaccard_careful`. A non-convex quad raises
         ``ValueError`` naming ``a`` or ``b`` and the pair, as :func:`~graspsr_lib.grasp.rectangles.jaccard`.
     """
-    first, second = as_corners(a, "a"), as_corners(b, "b")
+    first, second = _as_corners(a, "a"), _as_corners(b, "b")
     try:
         leading = np.broadcast_shapes(first.shape[:-2], second.shape[:-2])
     except ValueError:
