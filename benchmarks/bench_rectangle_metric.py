@@ -34,7 +34,7 @@ from graspsr_lib.common.provenance import machine
 from graspsr_lib.common.roofline import limit_context
 from graspsr_lib.common.speed import compare_commits
 from graspsr_lib.grasp.metric_compiled import rectangle_metric_compiled, rectangle_metric_flat
-from graspsr_lib.grasp.metric_mixes import HARD_MIX, hard_mix
+from graspsr_lib.grasp.metric_mixes import HARD_MIX, grasps, hard_mix, near
 from graspsr_lib.grasp.overlap_kernel import jaccard_compiled
 from graspsr_lib.paths import REPO_ROOT
 
@@ -72,32 +72,6 @@ MIX = {
     "consequence": "every pair overlaps (centres at most 5 px apart, half a plate is at least 4 px) and is "
     "within 29 degrees, so the angle test skips no Jaccard computation",
 }
-
-
-def _grasps(rng: np.random.Generator, n: int) -> np.ndarray:
-    return np.stack(
-        [
-            rng.uniform(100, 540, n),
-            rng.uniform(100, 380, n),
-            rng.uniform(0, np.pi, n),
-            rng.uniform(20, 100, n),
-            rng.uniform(10, 50, n),
-        ],
-        axis=-1,
-    )
-
-
-def _near(rng: np.random.Generator, grasps: np.ndarray) -> np.ndarray:
-    """Variants of ``grasps`` ``(n, 5)`` as described in ``MIX["prediction"]``."""
-    n = grasps.shape[0]
-    radius = 5.0 * np.sqrt(rng.uniform(0, 1, n))
-    direction = rng.uniform(0, 2 * np.pi, n)
-    out = grasps.copy()
-    out[:, 0] += radius * np.cos(direction)
-    out[:, 1] += radius * np.sin(direction)
-    out[:, 2] += np.deg2rad(rng.uniform(-29, 29, n))
-    out[:, 3:] *= rng.uniform(0.8, 1.25, (n, 2))
-    return out
 
 
 def _timed(call: Callable[[], np.ndarray], n_pairs: int, repeats: int) -> dict[str, float]:
@@ -227,12 +201,12 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     n = args.pairs - args.pairs % 5
 
-    truths = grasp_to_corners(_grasps(rng, n))
-    predictions = grasp_to_corners(_near(rng, corners_to_grasp(truths)))
+    truths = grasp_to_corners(grasps(rng, n))
+    predictions = grasp_to_corners(near(rng, corners_to_grasp(truths)))
     one_each = [truth[None] for truth in truths]
-    centre = _grasps(rng, n // 5)
+    centre = grasps(rng, n // 5)
     grouped_predictions = grasp_to_corners(centre)
-    grouped = grasp_to_corners(np.stack([_near(rng, centre) for _ in range(5)], axis=1))  # (n / 5, 5, 4, 2)
+    grouped = grasp_to_corners(np.stack([near(rng, centre) for _ in range(5)], axis=1))  # (n / 5, 5, 4, 2)
     five_each = list(grouped)
 
     angles = angle_difference(corners_to_grasp(predictions)[:, 2], corners_to_grasp(truths)[:, 2])
