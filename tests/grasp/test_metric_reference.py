@@ -44,8 +44,8 @@ def benchmark_mix() -> tuple[np.ndarray, np.ndarray]:
     """(predictions, ground truths) corners ``(200000, 4, 2)`` drawn as the benchmark draws them."""
     bench = _benchmark_module()
     rng = np.random.default_rng(0)
-    truths = grasp_to_corners(bench._grasps(rng, N_PAIRS))
-    predictions = grasp_to_corners(bench._near(rng, corners_to_grasp(truths)))
+    truths = grasp_to_corners(bench.grasps(rng, N_PAIRS))
+    predictions = grasp_to_corners(bench.near(rng, corners_to_grasp(truths)))
     return predictions, truths
 
 
