@@ -1,4 +1,4 @@
-"""The convergence rule on synthetic curves: plateau over the last quarter, and 20 points over the trivial baseline."""
+"""The convergence rule on synthetic curves: no resolved trend or late gain, and 20 points over the trivial baseline."""
 from __future__ import annotations
 
 import math
@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from graspsr_lib.grasp.convergence import convergence, last_quarter, learning_curves, plateau_gains
+from graspsr_lib.grasp.convergence import convergence, last_quarter, late_gain, learning_curves, plateau_gains, trend
 from graspsr_lib.grasp.figures import learning_curves_figure
 
 
@@ -25,6 +25,21 @@ def test_a_saturating_curve_well_above_the_trivial_baseline_converged() -> None:
     verdict = convergence(curve, score=80.0, trivial=5.0)
     assert verdict.converged, verdict.reason
     assert verdict.plateau_gain < 1.0 and verdict.margin == pytest.approx(75.0)
+
+
+def test_noise_around_a_plateau_is_a_plateau_and_a_resolved_rise_is_not() -> None:
+    """One high epoch among noisy ones (03's transfer Ours(360) at 5dce06b) is not learning; a steady rise is."""
+    transfer = [42, 49, 68, 55, 62, 39, 68, 71, 66, 70, 62, 69, 79, 71, 69, 74, 75, 79, 74, 74]
+    assert convergence(transfer, score=77.6, trivial=0.0).converged
+    rng = np.random.default_rng(0)
+    rising = 30.0 + 2.0 * np.arange(20) + rng.normal(0.0, 2.0, 20)  # +2 points per epoch under 2-point noise
+    verdict = convergence(rising, score=70.0, trivial=5.0)
+    assert not verdict.converged and "rises" in verdict.reason
+    slope, se = trend(rising)
+    assert slope == pytest.approx(verdict.plateau_gain) and 1.0 < slope and se < slope / 2
+    assert trend(np.linspace(10.0, 70.0, 20)) == pytest.approx((60.0 / 19, 0.0), abs=1e-9)
+    with pytest.raises(ValueError, match="at least 3"):
+        trend([1.0, 2.0])
 
 
 def test_a_rising_curve_did_not_converge() -> None:
@@ -49,7 +64,8 @@ def test_a_flat_curve_at_the_trivial_level_did_not_converge() -> None:
 def test_a_late_jump_inside_the_last_quarter_fails_and_short_or_missing_curves_are_refused() -> None:
     curve = np.r_[np.full(16, 60.0), [60.0, 61.0, 64.0, 68.0]]  # flat, then +8 points in the last 3 epochs
     verdict = convergence(curve, score=70.0, trivial=5.0)
-    assert not verdict.converged and "epoch 20 of 20" in verdict.reason
+    assert not verdict.converged and "last 3 of 20 epochs average +4.33 points" in verdict.reason
+    assert late_gain(curve) == pytest.approx(64.0 + 1.0 / 3 - 60.0)
     short = convergence([50.0, 60.0, 61.0], score=70.0, trivial=5.0)
     assert not short.converged and "needs at least 4" in short.reason and math.isnan(short.plateau_gain)
     missing = convergence([50.0, math.nan, 61.0, 61.0, 61.0], score=70.0, trivial=5.0)
