@@ -47,8 +47,7 @@ def main() -> None:
     settings = photo_sr.settings_from_parameters(notebook_parameters(photo_sr.SR_NOTEBOOK, args.profile))
     modules = {f"edsr_x{s}": _untrained(settings.train_config("edsr", scale=s)) for s in (2, 4)}
     modules.update({n: _untrained(settings.train_config("edsr_pp", scale=2)) for n in ("sr2to1", "sr4to2")})
-    ends = {s: [fe.bicubic_front_end(s), *fe.sr_front_ends(modules, fe.PHOTOGRAPHS, s, tile=settings.tile,
-                                                           overlap=settings.overlap)] for s in (2, 4)}
+    ends = {s: [fe.bicubic_front_end(s), *fe.sr_front_ends(modules, fe.PHOTOGRAPHS, s, settings)] for s in (2, 4)}
     setup = DetectorSetup.from_parameters(notebook_parameters(TRAINING_NOTEBOOK, args.profile))
     detectors = {360: setup.transfer_spec(ex.OURS_360).build(0).eval(),
                  **{360 // s: lowres_spec(setup, s).build(0).eval() for s in (2, 4)}}

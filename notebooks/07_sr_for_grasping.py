@@ -201,8 +201,8 @@ modules_table
 
 # %%
 front_ends = {s: [fe.bicubic_front_end(s),
-                  *fe.sr_front_ends(photo_modules, fe.PHOTOGRAPHS, s, tile=settings.tile, overlap=settings.overlap),
-                  *fe.sr_front_ends(rendered_modules, fe.RENDERED, s, tile=settings.tile, overlap=settings.overlap)]
+                  *fe.sr_front_ends(photo_modules, fe.PHOTOGRAPHS, s, settings),
+                  *fe.sr_front_ends(rendered_modules, fe.RENDERED, s, settings)]
               for s in (2, 4)}
 costs = {(end.label, s): fe.cost_ms_per_frame(end, cm.CROP_SIZE_PX // s, repeats=cost_repeats, seed=seed)
          for s, ends in front_ends.items() for end in ends}

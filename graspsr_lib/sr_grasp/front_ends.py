@@ -8,13 +8,16 @@ or trained on rendered Cornell-format scenes (:mod:`.rendered_sr`). Its cost is 
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
-from graspsr_lib.sr.embsr import Chain, bicubic_upscale, run_chain, run_module
+from graspsr_lib.sr.embsr import Chain
+from graspsr_lib.sr.evaluation import SRMethod, bicubic_method, chain_method, module_method
+from graspsr_lib.sr.experiments import SRSettings
 from graspsr_lib.sr.training import TrainedModule
 from graspsr_lib.sr.verdicts import convergence_problem
 
@@ -26,16 +29,33 @@ PHOTOGRAPHS, RENDERED, NONE = "photographs (04)", "rendered scenes", "-"
 
 @dataclass(frozen=True)
 class FrontEnd:
-    """``name`` (e.g. ``EMBSR+``), ``trained_on`` (:data:`PHOTOGRAPHS`, :data:`RENDERED` or :data:`NONE`),
-    ``scale``, the ``upscale`` function (uint8 ``(h, w, 3)`` -> uint8 ``(s h, s w, 3)``), the ``modules`` it runs
-    and whether it ``self_ensemble``\\ s."""
+    """An SR ``method`` of Chapter III's evaluation (:class:`graspsr_lib.sr.evaluation.SRMethod`: its name, e.g.
+    ``EMBSR+``, scale, uint8 ``(h, w, 3)`` -> uint8 ``(s h, s w, 3)`` upscale function, the modules it runs and
+    whether it self-ensembles) and where its networks were ``trained_on`` (:data:`PHOTOGRAPHS`,
+    :data:`RENDERED` or :data:`NONE`)."""
 
-    name: str
+    method: SRMethod
     trained_on: str
-    scale: int
-    upscale: Callable[[np.ndarray], np.ndarray]
-    modules: tuple[TrainedModule, ...] = ()
-    self_ensemble: bool = False
+
+    @property
+    def name(self) -> str:
+        return self.method.name
+
+    @property
+    def scale(self) -> int:
+        return self.method.scale
+
+    @property
+    def upscale(self) -> Callable[[np.ndarray], np.ndarray]:
+        return self.method.upscale
+
+    @property
+    def modules(self) -> tuple[TrainedModule, ...]:
+        return self.method.modules
+
+    @property
+    def self_ensemble(self) -> bool:
+        return self.method.self_ensemble
 
     @property
     def label(self) -> str:
@@ -56,52 +76,32 @@ class FrontEnd:
 
 
 def bicubic_front_end(scale: int) -> FrontEnd:
-    """MATLAB bicubic x ``scale``, rounded to 8 bit."""
-    return FrontEnd(BICUBIC, NONE, scale, lambda lr: bicubic_upscale(lr, scale))
+    """MATLAB bicubic x ``scale``, rounded to 8 bit (:func:`graspsr_lib.sr.evaluation.bicubic_method`)."""
+    return FrontEnd(bicubic_method(scale), NONE)
 
 
-def module_front_end(name: str, trained_on: str, module: TrainedModule, *, self_ensemble: bool, tile: int,
-                     overlap: int) -> FrontEnd:
-    """One trained network (EDSR, or an EDSR-PP module) as a front end at its own scale."""
-    def upscale(lr: np.ndarray) -> np.ndarray:
-        return run_module(module, lr, self_ensemble=self_ensemble, tile=tile, overlap=overlap)
-
-    return FrontEnd(name, trained_on, module.config.scale, upscale, (module,), self_ensemble)
-
-
-def chain_front_end(name: str, trained_on: str, chain: Chain, *, tile: int, overlap: int) -> FrontEnd:
-    """An EMBSR chain (8-bit between modules) as a front end."""
-    def upscale(lr: np.ndarray) -> np.ndarray:
-        return run_chain(chain, lr, tile=tile, overlap=overlap)
-
-    return FrontEnd(name, trained_on, chain.scale, upscale, tuple(m for _, m in chain.modules), chain.self_ensemble)
-
-
-def sr_front_ends(modules: Mapping[str, TrainedModule], trained_on: str, scale: int, *, tile: int,
-                  overlap: int) -> list[FrontEnd]:
+def sr_front_ends(modules: Mapping[str, TrainedModule], trained_on: str, scale: int, settings: SRSettings
+                  ) -> list[FrontEnd]:
     """The SR rows at ``scale`` (2 or 4) from ``modules`` = ``{"edsr_x2", "edsr_x4", "sr2to1", "sr4to2"}``:
     EDSR and EDSR+ (self-ensembled); EDSR-PP (the x2 module, one pass; at x4 the chain of two EDSR-PP modules
     is EMBSR); EMBSR without and with the self-ensemble (EMBSR+). At x2 EMBSR is the EDSR-PP module itself and
     shares its ``upscale`` function (:func:`graspsr_lib.sr_grasp.resolution.evaluate_dataset` scores it once).
-    ``KeyError`` naming a missing module."""
+    Each is Chapter III's own method (:func:`graspsr_lib.sr.evaluation.module_method` / ``chain_method``, tiled
+    as ``settings`` says, on the CPU). ``KeyError`` naming a missing module."""
     missing = [n for n in (f"edsr_x{scale}", "sr2to1", "sr4to2") if n not in modules]
     if missing:
         raise KeyError(f"front ends at x{scale} ({trained_on}): missing modules {missing}; have {sorted(modules)}")
     edsr = modules[f"edsr_x{scale}"]
-    ends = [module_front_end("EDSR", trained_on, edsr, self_ensemble=False, tile=tile, overlap=overlap),
-            module_front_end("EDSR+", trained_on, edsr, self_ensemble=True, tile=tile, overlap=overlap)]
+    ends = [FrontEnd(module_method("EDSR", edsr, settings), trained_on),
+            FrontEnd(module_method("EDSR+", edsr, settings, self_ensemble=True), trained_on)]
     if scale == 2:  # EMBSR x2 is one EDSR-PP module: the same front end (one function, scored once)
-        edsr_pp = module_front_end("EDSR-PP", trained_on, modules["sr2to1"], self_ensemble=False, tile=tile,
-                                   overlap=overlap)
-        embsr = FrontEnd("EMBSR", trained_on, 2, edsr_pp.upscale, edsr_pp.modules, False)
+        edsr_pp = module_method("EDSR-PP", modules["sr2to1"], settings)
         ensembled = Chain("EMBSR x2", (("sr2to1", modules["sr2to1"]),), True)
-        ends += [edsr_pp, embsr, chain_front_end("EMBSR+", trained_on, ensembled, tile=tile, overlap=overlap)]
-        return ends
+        return ends + [FrontEnd(edsr_pp, trained_on), FrontEnd(dataclasses.replace(edsr_pp, name="EMBSR"), trained_on),
+                       FrontEnd(chain_method("EMBSR+", ensembled, settings), trained_on)]
     steps = (("sr4to2", modules["sr4to2"]), ("sr2to1", modules["sr2to1"]))
-    for name, ensemble in (("EMBSR", False), ("EMBSR+", True)):
-        ends.append(chain_front_end(name, trained_on, Chain(f"EMBSR x{scale}", steps, ensemble), tile=tile,
-                                    overlap=overlap))
-    return ends
+    return ends + [FrontEnd(chain_method(name, Chain(f"EMBSR x{scale}", steps, ensemble), settings), trained_on)
+                   for name, ensemble in (("EMBSR", False), ("EMBSR+", True))]
 
 
 def cost_ms_per_frame(front_end: FrontEnd, lr_side_px: int, *, repeats: int = 3, seed: int = 0) -> float:

@@ -9,6 +9,7 @@ from graspsr_lib.grasp import experiments as ex
 from graspsr_lib.grasp.detector_setup import TRAINING_NOTEBOOK, DetectorSetup
 from graspsr_lib.runner.profiles import notebook_parameters
 from graspsr_lib.sr.embsr import bicubic_upscale
+from graspsr_lib.sr.evaluation import SRMethod
 from graspsr_lib.sr_grasp import detectors as dt
 from graspsr_lib.sr_grasp import front_ends as fe
 from graspsr_lib.sr_grasp import photo_sr
@@ -18,7 +19,7 @@ from graspsr_lib.sr_grasp.robot_check import ReducedCameraMethod, robot_summary
 def test_bicubic_front_end_and_shape_check() -> None:
     lr = np.random.default_rng(0).integers(0, 256, (90, 90, 3), dtype=np.uint8)
     np.testing.assert_array_equal(fe.bicubic_front_end(4).restore(lr), bicubic_upscale(lr, 4))
-    wrong = fe.FrontEnd("Half", fe.RENDERED, 4, lambda x: x)
+    wrong = fe.FrontEnd(SRMethod("Half", 4, lambda x: x), fe.RENDERED)
     with pytest.raises(ValueError, match=r"Half \(rendered scenes\) made"):
         wrong.restore(lr)
     assert fe.cost_ms_per_frame(fe.bicubic_front_end(2), 180, repeats=1) > 0

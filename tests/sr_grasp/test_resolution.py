@@ -11,6 +11,8 @@ import torch
 
 from graspsr_lib.grasp.crop import CropWindow, CroppedSample
 from graspsr_lib.grasp.detector import build_detector
+from graspsr_lib.sr.evaluation import SRMethod
+from graspsr_lib.sr.experiments import SRSettings
 from graspsr_lib.sr_grasp import cameras as cm
 from graspsr_lib.sr_grasp import front_ends as fe
 from graspsr_lib.sr_grasp import resolution as rs
@@ -41,9 +43,9 @@ def result() -> rs.DatasetResult:
     low = build_detector("darknet19", input_size=90, width_mult=0.125, offset=True, channels="rgb").eval()
     ids = [11, 12, 13, 14, 15]
     ends = {4: [fe.bicubic_front_end(4),
-                fe.FrontEnd("Nearest", fe.RENDERED, 4, _nearest(4)),
-                fe.FrontEnd("Nearest+", fe.RENDERED, 4, _nearest(4), self_ensemble=True),
-                fe.FrontEnd("Stuck", fe.PHOTOGRAPHS, 4, _nearest(4), modules=(_unconverged(),))]}
+                fe.FrontEnd(SRMethod("Nearest", 4, _nearest(4)), fe.RENDERED),
+                fe.FrontEnd(SRMethod("Nearest+", 4, _nearest(4), self_ensemble=True), fe.RENDERED),
+                fe.FrontEnd(SRMethod("Stuck", 4, _nearest(4), modules=(_unconverged(),)), fe.PHOTOGRAPHS)]}
     setup = rs.DatasetSetup("rendered", detector, _samples(5), ids, [cm.camera_named("x1"), cm.camera_named("x4")],
                             ends, {4: rs.LowresDetector(low, 4, False, "still learning")}, ["25", "35"],
                             rs.ensemble_subset(ids, 2, seed=0))
@@ -72,7 +74,7 @@ def test_reference_and_untestable_rows(result: rs.DatasetResult) -> None:
 def test_an_unconverged_360_detector_makes_every_row_untestable() -> None:
     torch.manual_seed(0)
     detector = build_detector("darknet19", input_size=360, width_mult=0.125, offset=True, channels="rgb").eval()
-    ends = {4: [fe.bicubic_front_end(4), fe.FrontEnd("Nearest", fe.RENDERED, 4, _nearest(4))]}
+    ends = {4: [fe.bicubic_front_end(4), fe.FrontEnd(SRMethod("Nearest", 4, _nearest(4)), fe.RENDERED)]}
     setup = rs.DatasetSetup("real", detector, _samples(2), [1, 2], [cm.camera_named("x4")], ends, {}, ["25"], [1, 2],
                             detector_problem="Ours(360) did not converge (1 epochs)")
     table = rs.evaluate_dataset(setup).table.set_index("row")
@@ -90,8 +92,8 @@ def test_front_ends_sharing_a_function_are_scored_once() -> None:
         calls.append(lr.shape)
         return _nearest(2)(lr)
 
-    ends = {2: [fe.bicubic_front_end(2), fe.FrontEnd("EDSR-PP", fe.RENDERED, 2, counted),
-                fe.FrontEnd("EMBSR", fe.RENDERED, 2, counted)]}
+    ends = {2: [fe.bicubic_front_end(2), fe.FrontEnd(SRMethod("EDSR-PP", 2, counted), fe.RENDERED),
+                fe.FrontEnd(SRMethod("EMBSR", 2, counted), fe.RENDERED)]}
     setup = rs.DatasetSetup("rendered", detector, _samples(3), [1, 2, 3], [cm.camera_named("x2")], ends, {}, ["25"],
                             [1, 2, 3])
     result = rs.evaluate_dataset(setup)
@@ -100,7 +102,7 @@ def test_front_ends_sharing_a_function_are_scored_once() -> None:
     assert table.loc["EDSR-PP", "acc_25"] == table.loc["EMBSR", "acc_25"]
     module = SimpleNamespace(config=SimpleNamespace(scale=2))
     x2 = {e.name: e for e in fe.sr_front_ends({"edsr_x2": module, "sr2to1": module, "sr4to2": module}, fe.RENDERED, 2,
-                                              tile=64, overlap=8)}
+                                              SRSettings(tile=64, overlap=8))}
     assert x2["EMBSR"].upscale is x2["EDSR-PP"].upscale and x2["EMBSR+"].self_ensemble
 
 
