@@ -48,6 +48,7 @@ ensemble_images: int = 10  # declared fixed subset of test images of the self-en
 rendered_sr_iterations: int = 1000  # iterations of each SR module trained on rendered scenes [>= 1]
 rendered_validation_images: int = 4  # validation images of the fold held apart for the rendered SR modules [>= 1]
 lowres_epochs: int = 0  # epochs of the low-resolution detectors (0: 03's epochs) [>= 0]
+lowres_epochs_x4: int = 0  # epochs of the x4 (90 px) low-resolution detectors (0: lowres_epochs) [>= 0]
 cost_repeats: int = 3  # timed frames per front end and scale (after one warm-up) [>= 1]
 require_models: bool = False  # fail naming the cache key when 03's detectors are absent (else train what 03 would)
 robot_repetitions: int = 5  # trials per object and method of the robot check (0: skip) [>= 0]
@@ -92,7 +93,7 @@ torch.set_num_threads(threads)
 if dry_run:
     max_test_images, ensemble_images, rendered_sr_iterations, rendered_validation_images = 2, 1, 1, 1
     cost_repeats, robot_repetitions, robot_calibration_placements = 1, 1, 12
-    lowres_epochs = 0  # the dry run's one epoch
+    lowres_epochs = lowres_epochs_x4 = 0  # the dry run's one epoch
 detector_parameters = notebook_parameters(TRAINING_NOTEBOOK, profile)
 setup = DetectorSetup.from_parameters(detector_parameters, dry_run=dry_run)
 k_folds = 3 if dry_run else int(detector_parameters["k_folds"])
@@ -104,7 +105,8 @@ protocol = {
               "label-free 360 crop (the low-resolution detector: the same crop at its size, rectangles scaled)",
     "front-end rule": vd.RULE, "sr convergence rule": SR_CONVERGENCE_RULE,
     "detector convergence rule": DETECTOR_CONVERGENCE_RULE,
-    "lowres_detectors": (f"{lowres_epochs} epochs" if lowres_epochs else "03's epochs") +
+    "lowres_detectors": (f"x2 {lowres_epochs}, x4 {lowres_epochs_x4 or lowres_epochs} epochs" if lowres_epochs
+                         else "03's epochs") +
                         f" (03: fold {setup.config.epochs}, transfer {setup.transfer_config.epochs} epochs)",
     "self_ensemble_subset": f"{ensemble_images or 'all'} test images per dataset drawn with seed {seed}, the same "
                             "for every self-ensembled row (EDSR+, EMBSR+), paired with bicubic on those images",
@@ -137,10 +139,11 @@ if require_models and as_cache(cache_root).lookup(fold_key) is None:
 ours_fold = dt.fold_detector(setup, ours_spec, rendered, split, images, cache_root)
 ours_transfer = cached_transfer_detector(setup, ex.OURS_360, rendered, images, cache_root, profile=profile,
                                          train_if_absent=not require_models)
+lowres_epochs_of = {2: lowres_epochs, 4: lowres_epochs_x4 or lowres_epochs}
 lowres_fold = {s: dt.fold_detector(setup, dt.lowres_spec(setup, s), rendered, split, images, cache_root,
-                                   epochs=lowres_epochs) for s in (2, 4)}
+                                   epochs=lowres_epochs_of[s]) for s in (2, 4)}
 lowres_whole = {s: dt.whole_dataset_detector(setup, dt.lowres_spec(setup, s), rendered, images, cache_root,
-                                             epochs=lowres_epochs) for s in (2, 4)}
+                                             epochs=lowres_epochs_of[s]) for s in (2, 4)}
 for trained in [ours_fold, ours_transfer, *lowres_fold.values(), *lowres_whole.values()]:
     trained.model.cpu()
 real_source = cornell_source(Path(data_dir)) if data_dir else None  # the real Cornell dataset, when a source

@@ -44,4 +44,5 @@ notebooks:
     ensemble_images: 10
     rendered_sr_iterations: 1000
     lowres_epochs: 40  # at 20 (03's) the 90 and 180 px detectors were still learning by the rule
+    lowres_epochs_x4: 80  # the rendered 90 px detector still rose 1.5 points per epoch at epoch 40 (7 s per epoch)
     robot_repetitions: 5
