@@ -43,21 +43,22 @@ _ONE_RECTANGLE = (1, 4, 2)
 def _stack_corner_arrays(ground_truths: Sequence[np.ndarray], n: int) -> tuple[np.ndarray, np.ndarray] | None:
     """All ground truths as corners ``(M, 4, 2)`` and offsets ``(n + 1,)`` in one pass when every entry is a
     C-contiguous float64 ndarray ``(M_i, 4, 2)`` with ``M_i >= 1`` and finite values, else ``None``."""
+    if list(map(type, ground_truths)).count(np.ndarray) != n:
+        return None
+    if list(map(_DTYPE, ground_truths)).count(_FLOAT64) != n:
+        return None
+    shapes = list(map(_SHAPE, ground_truths))
+    one_each = shapes.count(_ONE_RECTANGLE) == n  # the common case, checked without building a set
+    if not one_each and not all(len(shape) == 3 and shape[0] >= 1 and shape[1:] == (4, 2) for shape in set(shapes)):
+        return None
     try:
-        shapes = set(map(_SHAPE, ground_truths))
-        if list(map(_DTYPE, ground_truths)).count(_FLOAT64) != n:
-            return None
-        if list(map(type, ground_truths)).count(np.ndarray) != n:
-            return None
-        if not all(len(shape) == 3 and shape[0] >= 1 and shape[1:] == (4, 2) for shape in shapes):
-            return None
-        data = b"".join(ground_truths)  # BufferError for an array that is not C-contiguous
-    except (AttributeError, TypeError, BufferError):
+        data = b"".join(ground_truths)  # TypeError or BufferError for an array that is not C-contiguous
+    except (TypeError, BufferError):
         return None
     stacked = np.frombuffer(data, dtype=np.float64).reshape(-1, 4, 2)
     if not np.isfinite(stacked).all():
         return None
-    if shapes == {_ONE_RECTANGLE}:
+    if one_each:
         return stacked, np.arange(n + 1, dtype=np.int64)
     offsets = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.fromiter(map(len, ground_truths), dtype=np.int64, count=n), out=offsets[1:])

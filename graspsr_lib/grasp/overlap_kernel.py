@@ -48,6 +48,12 @@ _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 in numpy. No ``fastmath``: every operation rounds as numpy's does. Each pair is held in scalars and
 4-tuples (registers), never in scratch arrays."""
 
+_PARALLEL = {**_JIT, "parallel": True}
+"""The pair loops (:func:`jaccard_pairs`, :func:`metric_pairs`): their outer loop is a ``numba.prange``
+spread over numba's threads (``numba.get_num_threads()``, by default one per CPU; set it with
+``numba.set_num_threads`` or ``NUMBA_NUM_THREADS``). Pairs are independent and each is computed by the same
+scalar code whichever thread takes it, so the values do not depend on the thread count."""
+
 
 @numba.njit(**_JIT)
 def _side(x0: float, x1: float, x2: float, x3: float, y0: float, y1: float, y2: float, y3: float,
@@ -169,12 +175,12 @@ def _pair(ax0: float, ax1: float, ax2: float, ax3: float, ay0: float, ay1: float
     return (iou if settled else 0.0), settled
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_PARALLEL)
 def jaccard_pairs(a: np.ndarray, b: np.ndarray, out: np.ndarray, settled: np.ndarray) -> int:
     """Jaccard index ``out`` ``(n,)`` of finite quads ``a[m]``, ``b[m]`` (``(n, 4, 2)`` px, float64) and
     ``settled`` ``(n,)``; returns the number of unsettled pairs (their ``out`` is 0: recompute them)."""
     unsettled = 0
-    for m in range(a.shape[0]):
+    for m in numba.prange(a.shape[0]):
         out[m], settled[m] = _pair(a[m, 0, 0], a[m, 1, 0], a[m, 2, 0], a[m, 3, 0],
                                    a[m, 0, 1], a[m, 1, 1], a[m, 2, 1], a[m, 3, 1],
                                    b[m, 0, 0], b[m, 1, 0], b[m, 2, 0], b[m, 3, 0],
@@ -196,7 +202,7 @@ def _opening_angle(quads: np.ndarray, index: int) -> float:
     return theta
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_PARALLEL)
 def metric_pairs(predictions: np.ndarray, truths: np.ndarray, offsets: np.ndarray, angle_threshold: float,
                  thresholds: np.ndarray, borderline: float, scores: np.ndarray, flags: np.ndarray) -> int:
     """The rectangle metric's pair loop: prediction ``i`` (``(N, 4, 2)`` px) against its ground truths
@@ -209,7 +215,7 @@ def metric_pairs(predictions: np.ndarray, truths: np.ndarray, offsets: np.ndarra
     number of flagged pairs, which the caller decides again with numpy's functions and the careful path.
     """
     flagged = 0
-    for i in range(predictions.shape[0]):
+    for i in numba.prange(predictions.shape[0]):
         predicted_angle = _opening_angle(predictions, i)
         for k in range(offsets[i], offsets[i + 1]):
             difference = predicted_angle - _opening_angle(truths, k)  # rectangles.opening_angle_difference
