@@ -263,14 +263,22 @@ def paired_evidence(text: str) -> tuple[str, str]:
 #: not converged (validation PSNR 32.31 dB, +0.057 dB over the last quarter; <rule>)"``.
 _NOT_CONVERGED = re.compile(r"(?P<method>[^;:]+): (?P<net>\w+) x(?P<scale>\d+) module (?P<fp>[0-9a-f]+) had not "
                             r"converged \(validation PSNR (?P<v>[\d.]+) dB, (?P<gain>[+-][\d.]+) dB over the last "
-                            r"quarter; (?P<rule>[^)]*(?:\([^)]*\)[^)]*)*)\)")
+                            r"quarter; (?P<rule>[^()]*(?:\([^()]*\)[^()]*)*)\)")
 
 
-def compact_reason(text: str) -> str:
+def compact_reason(text: str, described: set[str] | None = None) -> str:
     """``text`` with each not-converged reason shortened: ``"EDSR: edsr x2 0b7c76c4 not converged
-    (+0.057 dB in the last quarter, <rule>)"``."""
-    return _NOT_CONVERGED.sub(lambda m: f"{m['method'].strip()}: {m['net']} x{m['scale']} {m['fp'][:8]} not converged "
-                              f"({m['gain']} dB in the last quarter, {m['rule']})", text)
+    (+0.057 dB in the last quarter, <rule>)"``. With ``described`` (the module fingerprints already stated in
+    the same table, updated here), a module stated before reads ``"... not converged (as above)"``."""
+    def short(m: re.Match) -> str:
+        head = f"{m['method'].strip()}: {m['net']} x{m['scale']} {m['fp'][:8]} not converged"
+        if described is not None:
+            if m["fp"] in described:
+                return f"{head} (as above)"
+            described.add(m["fp"])
+        return f"{head} ({m['gain']} dB in the last quarter, {m['rule']})"
+
+    return _NOT_CONVERGED.sub(short, text)
 
 
 def compact_evidence(text: str) -> str:
@@ -284,11 +292,13 @@ def _rule_texts(entry: dict[str, Any]) -> list[str]:
     return [str(v) for k, v in flatten(entry.get("protocol") or {}).items() if is_rule_key(k) and v]
 
 
-def sr_claims(notebook: NotebookResults, comparisons: list[Comparison], thesis_ref: str) -> list[ClaimRow]:
+def sr_claims(notebook: NotebookResults, comparisons: list[Comparison], thesis_ref: str,
+              described: set[str] | None = None) -> list[ClaimRow]:
     """One row per verdict recorded by the outputs of ``notebook`` with ``thesis_ref`` (Tables 3.1-3.5):
     *ours* is the paired evidence (mean difference, its SE and the image count) where the verdict holds
     one, else the difference of our means; *rule* is the output's rule, then whatever else the verdict
-    says (a module that had not converged)."""
+    says (a module that had not converged; stated in full once per ``described``, see
+    :func:`compact_reason`)."""
     rows = []
     for entry in notebook.outputs_for(thesis_ref):
         table = notebook.table(entry["name"])
@@ -302,7 +312,7 @@ def sr_claims(notebook: NotebookResults, comparisons: list[Comparison], thesis_r
             thesis_text = (f"{_fmt(thesis, 3, signed=True)} dB" if not math.isnan(thesis)
                            else _ranking_text(_NTIRE_TABLES[thesis_ref]) if thesis_ref in _NTIRE_TABLES else "-")
             ours_text = evidence or (f"{_fmt(ours, 3, signed=True)} dB" if not math.isnan(ours) else reason or "-")
-            rule = "; ".join(part for part in (*rules, compact_reason(reason)) if part)
+            rule = "; ".join(part for part in (*rules, compact_reason(reason, described)) if part)
             rows.append(ClaimRow(thesis_ref, claim, thesis_text, ours_text, comparability(entry, comparisons),
                                  verdict, rule or "as recorded by the notebook"))
     return rows
@@ -330,10 +340,12 @@ def claim_rows(results: dict[str, NotebookResults]) -> list[ClaimRow]:
         if found is not None:
             notebook = found[0]
             rows += build(notebook, compare_budget(notebook, budgets.get(notebook.notebook, [])))
+    described: set[str] = set()  # modules whose non-convergence a row above states in full
     for ref in SR_REFS:
         for notebook in results.values():
             if notebook.outputs_for(ref):
-                rows += sr_claims(notebook, compare_budget(notebook, budgets.get(notebook.notebook, [])), ref)
+                rows += sr_claims(notebook, compare_budget(notebook, budgets.get(notebook.notebook, [])), ref,
+                                  described)
     return rows
 
 

@@ -64,9 +64,8 @@ def protocol_section(notebook: NotebookResults) -> list[str]:
     common = notebook_common(notebook)
     lines = [f'<a id="{anchor(notebook.notebook)}"></a>', "", f"### {notebook.notebook}", "",
              f"- Data: {_sources_text(notebook.manifest.get('data_sources', []), common.get('data'))}",
-             f"- Seeds: {value_text(notebook.manifest.get('seeds', {}))}",
-             f"- Executed notebook: [`notebooks/{notebook.notebook}.ipynb`](notebooks/{notebook.notebook}.ipynb); "
-             f"files: [`{notebook.notebook}/`]({notebook.notebook}/)", ""]
+             f"- Seeds: {value_text(notebook.manifest.get('seeds', {}))}; "
+             f"[executed notebook](notebooks/{notebook.notebook}.ipynb); [files]({notebook.notebook}/)", ""]
     if common:
         lines += protocol_lines(common) + [""]
     return lines

@@ -107,6 +107,10 @@ def test_a_not_converged_reason_is_shortened_with_its_rule_kept() -> None:
             f"last quarter; {rule})")
     assert compact_reason(text) == f"EDSR: edsr x2 0b7c76c4 not converged (+0.057 dB in the last quarter, {rule})"
     assert compact_reason("anything else") == "anything else"
+    described: set[str] = set()
+    first, again = compact_reason(text, described), compact_reason(text, described)
+    assert first == compact_reason(text) and described == {"0b7c76c4fa02"}
+    assert again == "EDSR: edsr x2 0b7c76c4 not converged (as above)"  # stated in full once per table
     evidence, rest = paired_evidence("DnCNN (aligned) - Registered input (no restoration): mean d = +1.724 dB, "
                                      "SE = 0.244 dB, n = 5 (rule: > 0.05 dB)")
     assert (evidence, rest) == ("+1.724 dB (SE 0.244, n = 5)", "")  # names with brackets are the pair too
