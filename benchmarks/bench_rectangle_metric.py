@@ -26,6 +26,7 @@ import time
 from typing import Callable
 
 import numpy as np
+import numba
 
 from graspsr_lib.grasp.metric import rectangle_metric
 from graspsr_lib.grasp.rectangles import angle_difference, corners_to_grasp, grasp_to_corners, jaccard
@@ -182,7 +183,11 @@ def _compiled_record(args: argparse.Namespace, n: int, predictions: np.ndarray, 
         "pairs_per_cpu_s": headline["pairs_per_cpu_s"],
         "meets_target": headline["pairs_per_s"] >= TARGET_PAIRS_PER_S,
         "meets_target_cpu": headline["pairs_per_cpu_s"] >= TARGET_PAIRS_PER_S,
+        "meets_target_flat": flat["pairs_per_s"] >= TARGET_PAIRS_PER_S,
         "meets_target_flat_cpu": flat["pairs_per_cpu_s"] >= TARGET_PAIRS_PER_S,
+        "numba_threads": numba.get_num_threads(),
+        "threads_note": "the compiled pair loops run over numba's threads (numba.prange), so their process CPU time "
+        "sums the threads: pairs_per_cpu_s is the work per CPU second, pairs_per_s (wall) the throughput",
         "numba": importlib.metadata.version("numba"),
         "llvmlite": importlib.metadata.version("llvmlite"),
     }
