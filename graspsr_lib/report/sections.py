@@ -82,7 +82,7 @@ def _table_body(notebook: NotebookResults, entry: dict[str, Any], comparable: bo
                 f"Success in % of trials, ours / thesis; intervals and counts per cell in [`{name}.csv`]({link}).", ""]
     if linked(table, name, entry.get("thesis_ref")):
         kind = "Raw log" if raw_log(table, name) else "Table"
-        return [f"{kind}, {len(table)} rows x {len(table.columns)} columns, linked: [`{name}.csv`]({link}).", ""]
+        return [f"{kind}, {len(table)} rows x {len(table.columns)} columns: the CSV its heading links.", ""]
     if not paired_values(table):
         return [markdown(table), ""]
     extra = {}

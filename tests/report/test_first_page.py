@@ -141,7 +141,7 @@ def test_raw_logs_are_linked_with_their_caption(default_copy: Path) -> None:
             continue
         section = md[start:]
         section = section[:section.index("\n### ")]
-        assert "linked: [`" in section and section.count("\n|") == 0, name
+        assert "columns: the CSV its heading links." in section and section.count("\n|") == 0, name
 
 
 def test_comparability_names_what_differs(default_copy: Path) -> None:
