@@ -18,9 +18,10 @@ selection and uses that candidate.
 
 The evaluation images are ones no model was trained on:
 
-* ``rendered_heldout``: a second rendered dataset (:data:`HELDOUT`: another seed, so other scenes, poses,
-  cameras and textures) with every image of an object whose source mesh is in the training dataset removed
-  (whole held-out objects);
+* ``rendered_heldout``: a second rendered dataset (:data:`HELDOUT`: another seed, so other objects, scenes,
+  poses, cameras and textures) with every image of an object the training dataset also holds removed (whole
+  held-out objects; an object is identified by its geometry, :func:`object_geometry`, since the procedural
+  families' names repeat across seeds);
 * ``real``: the Cornell reference subset, when present (the detector never saw a real image).
 
 ``--heldout real`` skips the rendered held-out set (rendering about 630 views takes about 20 CPU minutes on
@@ -46,6 +47,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
+import json
 import os
 import tempfile
 import time
@@ -96,23 +99,54 @@ CANDIDATES: tuple[QuantConfig, ...] = (
 
 
 def mesh_source(object_name: str) -> str:
-    """The source mesh of a rendered object name (``blob474_broad`` -> ``blob474``)."""
+    """The source mesh of a rendered object name from a mesh pool (``blob474_broad`` -> ``blob474``); the
+    identity of an object in a dataset without ``scenes.jsonl``."""
     return object_name.split("_", 1)[0]
 
 
+def object_geometry(scene_object: dict) -> str:
+    """Identity of a procedural rendered object: a digest of its parts (shapes, sizes in m, poses), as
+    ``scenes.jsonl`` records them. Names such as ``bottle_bottle_0011`` repeat across datasets of different
+    seeds for different objects, so they cannot say whether two datasets share an object."""
+    return hashlib.sha256(json.dumps(scene_object["parts"], sort_keys=True).encode()).hexdigest()[:16]
+
+
+def scene_objects(root: Path) -> dict[int, set[str]] | None:
+    """Image id -> identities (:func:`object_geometry`) of the objects a rendered dataset's image shows,
+    from its ``scenes.jsonl``; ``None`` when the dataset has none."""
+    path = root / "scenes.jsonl"
+    if not path.is_file():
+        return None
+    out: dict[int, set[str]] = {}
+    for number, line in enumerate(path.read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        scene = json.loads(line)
+        objects = scene.get("objects") or [scene.get("object")]
+        if any(not isinstance(o, dict) or "parts" not in o for o in objects):
+            raise ValueError(f"{path}:{number}: expected an object with its parts ('object' or 'objects')")
+        out[int(scene["image_id"])] = {object_geometry(o) for o in objects}
+    return out
+
+
+def _identities(dataset: CornellDataset) -> dict[int, set[str]]:
+    """Image id -> object identities: geometry digests from ``scenes.jsonl``, else source-mesh names."""
+    scenes = scene_objects(dataset.root)
+    if scenes is not None:
+        return scenes
+    return {sample.image_id: {mesh_source(sample.object_name)} for sample in dataset}
+
+
 def training_sources(dataset: CornellDataset) -> set[str]:
-    """Source meshes of every object of the training dataset (clutter scenes list each of their objects)."""
-    sources = set()
-    for line in (dataset.root / "z.txt").read_text().splitlines():
-        fields = line.split()
-        if len(fields) >= 3:
-            sources.add(mesh_source(fields[2]))
-    return sources
+    """Identities of every object of the training dataset (:func:`_identities`)."""
+    return set().union(*_identities(dataset).values()) if len(dataset) else set()
 
 
 def heldout_indices(heldout: CornellDataset, seen: set[str]) -> list[int]:
-    """Indices of the held-out images whose object's source mesh the training dataset does not hold."""
-    return [i for i, sample in enumerate(heldout) if mesh_source(sample.object_name) not in seen]
+    """Indices of the held-out images none of whose objects the training dataset holds (whole objects out)."""
+    identities = _identities(heldout)
+    return [i for i, sample in enumerate(heldout)
+            if sample.image_id in identities and not identities[sample.image_id] & seen]
 
 
 def top1(detector: OnnxDetector, samples: list[CroppedSample], channels: str) -> tuple[np.ndarray, float]:

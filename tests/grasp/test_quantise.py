@@ -184,3 +184,38 @@ def test_the_selection_prefers_agreement_then_accuracy_then_order() -> None:
     assert choose({"a": result(0.95, 0.0), "b": result(0.95, 0.0)}) == "a"
     with pytest.raises(ValueError, match="selection"):
         choose({})
+
+
+def test_heldout_images_of_an_object_the_training_set_holds_are_removed_by_geometry(tmp_path: Path) -> None:
+    """Procedural families repeat names across seeds (``bottle_bottle_0000`` in both datasets is two
+    objects), so the held-out filter compares geometry: a name match is kept, a geometry match removed."""
+    bench = _bench()
+    part = {"shape": "box", "size": [0.01, 0.02, 0.03], "xyz": [0.0, 0.0, 0.0], "rpy": [0.0, 0.0, 0.0]}
+    other = {**part, "size": [0.01, 0.02, 0.04]}
+
+    def dataset(root: Path, scenes: list[tuple[int, str, dict]]):
+        root.mkdir()
+        (root / "scenes.jsonl").write_text("".join(
+            json.dumps({"image_id": i, "object": {"name": name, "parts": [geometry]}}) + "\n"
+            for i, name, geometry in scenes))
+
+        class Sample:
+            def __init__(self, image_id: int, name: str) -> None:
+                self.image_id, self.object_name = image_id, name
+
+        class Dataset(list):
+            pass
+
+        data = Dataset(Sample(i, name) for i, name, _ in scenes)
+        data.root = root
+        return data
+
+    training = dataset(tmp_path / "train", [(100, "bottle_bottle_0000", part)])
+    heldout = dataset(tmp_path / "heldout", [(100, "bottle_bottle_0000", other), (101, "cup_cup_0003", part),
+                                             (102, "bottle_bottle_0001", other)])
+    seen = bench.training_sources(training)
+    assert seen == {bench.object_geometry({"parts": [part]})}
+    assert bench.heldout_indices(heldout, seen) == [0, 2]  # same name, other geometry: kept; same geometry: out
+    (tmp_path / "heldout" / "scenes.jsonl").write_text('{"image_id": 100, "object": {"name": "x"}}\n')
+    with pytest.raises(ValueError, match="scenes.jsonl:1"):
+        bench.heldout_indices(heldout, seen)
