@@ -3,7 +3,9 @@
 Writes ``results/benchmarks/matlab_bicubic.json``: seconds per call (min and median of repeats) for
 down x2, down x4, up x2 in float and down x2 on the uint8 (per-pass rounding) path, with the image
 size, thread counts, platform, the CPU capabilities and this machine's fp32 GEMM limit (context:
-resampling has no network FLOPs). ``--before COMMIT`` adds interleaved before/after comparisons of the
+resampling has no network FLOPs). ``compiled`` times the same calls of :mod:`graspsr_lib.sr.resize_kernel`
+(numba, numba's threads) interleaved with the scipy ones, checks every output bit-identical, and judges the
+issue 16 targets on them. ``--before COMMIT`` adds interleaved before/after comparisons of the
 down x2 float and uint8 calls against that commit (``graspsr_lib.common.speed.compare_commits``).
 Run: ``.venv/bin/python benchmarks/bench_matlab_bicubic.py [--repeats R] [--before 2bcd763]``.
 """
@@ -23,6 +25,7 @@ from graspsr_lib.common.provenance import machine, package_versions
 from graspsr_lib.common.roofline import limit_context
 from graspsr_lib.common.speed import compare_commits
 from graspsr_lib.sr.resize import imresize, imresize_uint8
+from graspsr_lib.sr.resize_kernel import imresize_compiled, imresize_uint8_compiled
 
 HEIGHT, WIDTH = 1356, 2040
 TARGETS_S = {"down_x2_float": 0.08, "down_x2_uint8_per_pass": 0.12}
@@ -49,6 +52,39 @@ def _timed(call: Callable[[], np.ndarray], repeats: int) -> dict[str, float | li
     }
 
 
+def _compiled_record(image: np.ndarray, repeats: int) -> dict:
+    """The scipy and the compiled calls interleaved round-robin (after one warm-up each), and whether their
+    outputs are bit-identical."""
+    import numba
+
+    pairs = {
+        "down_x2_float": (lambda: imresize(image, 0.5), lambda: imresize_compiled(image, 0.5)),
+        "down_x4_float": (lambda: imresize(image, 0.25), lambda: imresize_compiled(image, 0.25)),
+        "up_x2_float": (lambda: imresize(image, 2.0), lambda: imresize_compiled(image, 2.0)),
+        "down_x2_uint8_per_pass": (lambda: imresize_uint8(image, 0.5), lambda: imresize_uint8_compiled(image, 0.5)),
+    }
+    identical = {}
+    for name, (scipy_call, compiled_call) in pairs.items():
+        a, b = scipy_call(), compiled_call()
+        identical[name] = bool(a.shape == b.shape and a.dtype == b.dtype and np.array_equal(
+            np.ascontiguousarray(a).view(np.uint8), np.ascontiguousarray(b).view(np.uint8)))
+    seconds = {name: {"scipy": [], "compiled": []} for name in pairs}
+    for _ in range(repeats):
+        for name, (scipy_call, compiled_call) in pairs.items():
+            for label, call in (("scipy", scipy_call), ("compiled", compiled_call)):
+                start = time.perf_counter()
+                call()
+                seconds[name][label].append(time.perf_counter() - start)
+    return {
+        "what": "graspsr_lib.sr.resize_kernel (numba) against graspsr_lib.sr.resize (scipy sparse products), "
+        "interleaved round-robin in this process, wall time",
+        "numba_threads": numba.get_num_threads(),
+        "identical": identical,
+        "timings": {name: {label: {"seconds_min": min(values), "seconds_median": statistics.median(values)}
+                           for label, values in by_label.items()} for name, by_label in seconds.items()},
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
@@ -63,13 +99,17 @@ def main() -> None:
         "down_x2_uint8_per_pass": lambda: imresize_uint8(image, 0.5),
     }
     timings = {name: _timed(call, args.repeats) for name, call in cases.items()}
+    compiled = _compiled_record(image, args.repeats)
     comparisons = None
     if args.before:
         comparisons = {name: compare_commits(args.before, statement, setup=COMPARE_SETUP, rounds=args.rounds,
                                              threads=1, repeats=5, warmup=1)
                        for name, statement in COMPARE_STATEMENTS.items()}
     targets = {name: {"target_median_s": target, "median_s": timings[name]["seconds_median"],
-                      "met": timings[name]["seconds_median"] <= target} for name, target in TARGETS_S.items()}
+                      "met": timings[name]["seconds_median"] <= target,
+                      "compiled_median_s": compiled["timings"][name]["compiled"]["seconds_median"],
+                      "compiled_met": compiled["timings"][name]["compiled"]["seconds_median"] <= target
+                      and compiled["identical"][name]} for name, target in TARGETS_S.items()}
     record = {
         "what": "graspsr_lib.sr.resize MATLAB-compatible bicubic (antialiased), one call, input uint8",
         "input_shape": [HEIGHT, WIDTH, 3],
@@ -85,6 +125,7 @@ def main() -> None:
             "note": "the sparse weight-matrix products run on one thread",
         },
         "targets": targets,
+        "compiled": compiled,
         "before_after": comparisons,
         "before_after_note": "each call before (the commit named) and in this tree, interleaved rounds of fresh "
         "subprocesses on 1 thread, round time the fastest of 5; outputs are bit-identical "
@@ -96,6 +137,12 @@ def main() -> None:
     out = write_benchmark("matlab_bicubic", record)
     for name, timing in timings.items():
         print(f"{name:>24}: {timing['seconds_min']:.3f} s (median {timing['seconds_median']:.3f} s)")
+    for name, pair in compiled["timings"].items():
+        print(f"{name:>24}: scipy median {pair['scipy']['seconds_median']:.3f} s, compiled median "
+              f"{pair['compiled']['seconds_median']:.3f} s, identical {compiled['identical'][name]}")
+    for name, target in targets.items():
+        print(f"target {name} <= {target['target_median_s']} s: scipy {'met' if target['met'] else 'NOT met'}, "
+              f"compiled {'met' if target['compiled_met'] else 'NOT met'}")
     for name, comparison in (comparisons or {}).items():
         for label, key in (("wall", "summary"), ("CPU", "cpu_summary")):
             summary = comparison[key]
