@@ -86,31 +86,25 @@ def _matrix(in_length: int, out_length: int, scale: float, kernel: str, antialia
 def _passes(image: np.ndarray, scales: tuple[float, float], out_shape: tuple[int, int], kernel: str,
             antialiasing: bool, *, finite: bool, to_uint8: bool) -> np.ndarray:
     """Both passes in MATLAB's order on ``image`` ``(H, W, C)``; returns ``(H_out, W_out, C)`` (float64, or
-    uint8 rounded after each pass). A rows-then-columns pass writes its intermediate pixel-transposed, so the
-    column pass reads it without a transposed copy."""
+    uint8 rounded after each pass). A pass reads the image with its axis first (rows: ``(H, W, C)``, columns:
+    the pixel-transposed ``(W, H, C)``); the first pass writes its result in the layout the second reads, so
+    only a first pass along columns needs a transposed copy of the input, as in ``resize``."""
     order = _dimension_order(scales)
-    current = image  # (H, W, C), or (W, H, C) pixel-transposed when `transposed_layout`
-    transposed_layout = False
+    current, transposed = image, False  # transposed: `current` holds (W, H, C)
+    if order[0] == 1:
+        current, transposed = _axis_first_2d(image, 1).reshape(image.shape[1], image.shape[0], image.shape[2]), True
     for step, axis in enumerate(order):
-        if axis == 1 and not transposed_layout:
-            current = _axis_first_2d(current, 1).reshape(current.shape[1], current.shape[0], current.shape[2])
-            transposed_layout = True
-        if axis == 0 and transposed_layout:  # not reached in MATLAB's orders; kept for completeness
-            current = np.ascontiguousarray(current.transpose(1, 0, 2))
-            transposed_layout = False
         length, other, channels = current.shape
         signal = current.reshape(length, other * channels)
         drop = finite or bool(np.isfinite(signal).all())
         data, indices, indptr = _matrix(length, out_shape[axis], scales[axis], kernel, antialiasing, drop)
-        last = step == len(order) - 1
-        transpose_out = axis == 0 and not last  # the next pass is along columns
-        shape = (other, out_shape[axis], channels) if transpose_out else (out_shape[axis], other, channels)
+        swap = step < len(order) - 1  # write the layout the next pass (the other axis) reads
+        shape = (other, out_shape[axis], channels) if swap else (out_shape[axis], other, channels)
         out = np.empty(shape if not to_uint8 else (0, 0, 0))
         rounded = np.empty(shape if to_uint8 else (0, 0, 0), np.uint8)
-        _pass(signal, data, indices, indptr, out, rounded, channels, to_uint8, transpose_out)
-        current = rounded if to_uint8 else out
-        transposed_layout = (axis == 1) != transpose_out  # the column pass leaves (W_out, H, C)
-    return current.transpose(1, 0, 2) if transposed_layout else current
+        _pass(signal, data, indices, indptr, out, rounded, channels, to_uint8, swap)
+        current, transposed = (rounded if to_uint8 else out), transposed != swap
+    return current.transpose(1, 0, 2) if transposed else current
 
 
 def imresize_compiled(image: np.ndarray, scale: float | None = None, output_shape: tuple[int, int] | None = None,
