@@ -26,6 +26,7 @@ Run: ``.venv/bin/python benchmarks/bench_inference_backends.py [--threads 2] [--
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import statistics
 import tempfile
 import time
@@ -172,6 +173,17 @@ def chain_case(side: int, threads: int, rounds: int, folder: Path, self_ensemble
 LIMIT: dict[str, Any] = {}
 
 
+def _backend_versions() -> dict[str, str | None]:
+    """Installed versions of the export and runtime packages the timings depend on (pinned in environment.txt)."""
+    versions: dict[str, str | None] = {}
+    for name in ("torch", "onnx", "onnxruntime", "openvino"):
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--threads", type=int, default=2)
@@ -213,6 +225,7 @@ def main() -> None:
         "cpu_capabilities": cpu_capabilities().as_record(),
         "default_precision": default_precision(),
         "limit": LIMIT, "flop_convention": FLOP_CONVENTION,
+        "backend_versions": _backend_versions(),
         "cases": cases,
         "acceptance_darknet19_full_360": {
             "best_onnx_runtime": best_fp32,
