@@ -26,7 +26,6 @@ Run: ``.venv/bin/python benchmarks/bench_inference_backends.py [--threads 2] [--
 from __future__ import annotations
 
 import argparse
-import importlib.metadata
 import statistics
 import tempfile
 import time
@@ -41,6 +40,7 @@ import torch
 from graspsr_lib.common.benchmarks import write_benchmark
 from graspsr_lib.common.cpu import cpu_capabilities, default_precision
 from graspsr_lib.common.onnx_runtime import OnnxSession, available_backends
+from graspsr_lib.common.provenance import package_versions
 from graspsr_lib.common.roofline import FLOP_CONVENTION, count_flops, gemm_limit_gflops, timing_record
 from graspsr_lib.grasp.detector import build_detector
 from graspsr_lib.grasp.export import export_detector
@@ -170,18 +170,9 @@ def chain_case(side: int, threads: int, rounds: int, folder: Path, self_ensemble
             **summarise(interleaved(calls, rounds), flops, LIMIT)}
 
 
+BACKEND_PACKAGES = ("torch", "onnx", "onnxruntime", "openvino")
+"""The export and runtime packages the timings depend on (pinned in environment.txt), recorded with them."""
 LIMIT: dict[str, Any] = {}
-
-
-def _backend_versions() -> dict[str, str | None]:
-    """Installed versions of the export and runtime packages the timings depend on (pinned in environment.txt)."""
-    versions: dict[str, str | None] = {}
-    for name in ("torch", "onnx", "onnxruntime", "openvino"):
-        try:
-            versions[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            versions[name] = None
-    return versions
 
 
 def main() -> None:
@@ -225,7 +216,7 @@ def main() -> None:
         "cpu_capabilities": cpu_capabilities().as_record(),
         "default_precision": default_precision(),
         "limit": LIMIT, "flop_convention": FLOP_CONVENTION,
-        "backend_versions": _backend_versions(),
+        "backend_versions": package_versions(BACKEND_PACKAGES),
         "cases": cases,
         "acceptance_darknet19_full_360": {
             "best_onnx_runtime": best_fp32,
