@@ -12,6 +12,9 @@ A pair is *not* settled, exactly as there, when a quad is not certainly convex, 
 :data:`~graspsr_lib.grasp.overlap.NEAR` of an edge line of the other quad; callers send those pairs to
 :func:`graspsr_lib.grasp.rectangles.jaccard_careful`.
 
+The pair loops (:func:`jaccard_pairs`, :func:`metric_pairs`) spread their pairs over numba's threads
+(:data:`graspsr_lib.common.compiled.EXACT_PARALLEL`); each pair is held in scalars and 4-tuples (registers).
+
 Public: :func:`jaccard_compiled` (the same values as :func:`graspsr_lib.grasp.rectangles.jaccard`).
 The rectangle metric on per-image lists is in :mod:`graspsr_lib.grasp.metric_compiled`.
 """
@@ -21,14 +24,7 @@ import math
 
 import numpy as np
 
-try:
-    import numba
-except ImportError as error:  # pragma: no cover - exercised only without numba installed
-    raise ImportError(
-        "graspsr_lib.grasp.overlap_kernel needs numba (pinned in environment.txt: numba==0.68.1 with "
-        "llvmlite==0.50.0); install it with `pip install numba==0.68.1 llvmlite==0.50.0`"
-    ) from error
-
+from graspsr_lib.common.compiled import EXACT, EXACT_PARALLEL, numba
 from graspsr_lib.grasp.overlap import NEAR, SMALL_AREA
 from graspsr_lib.grasp.rectangles import _as_corners, jaccard_careful  # rectangles.jaccard's checks and messages
 
@@ -43,19 +39,7 @@ ANGLE_MARGIN = 1e-12
 place (about 1e-15 rad), so an angle difference this close to the threshold is decided again with numpy's
 own functions (:func:`graspsr_lib.grasp.rectangles.opening_angle`)."""
 
-_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
-"""Compiled once and cached beside the module; ``error_model="numpy"``: ``x / 0`` gives ``inf``/``nan`` as
-in numpy. No ``fastmath``: every operation rounds as numpy's does. Each pair is held in scalars and
-4-tuples (registers), never in scratch arrays."""
-
-_PARALLEL = {**_JIT, "parallel": True}
-"""The pair loops (:func:`jaccard_pairs`, :func:`metric_pairs`): their outer loop is a ``numba.prange``
-spread over numba's threads (``numba.get_num_threads()``, by default one per CPU; set it with
-``numba.set_num_threads`` or ``NUMBA_NUM_THREADS``). Pairs are independent and each is computed by the same
-scalar code whichever thread takes it, so the values do not depend on the thread count."""
-
-
-@numba.njit(**_JIT)
+@numba.njit(**EXACT)
 def _side(x0: float, x1: float, x2: float, x3: float, y0: float, y1: float, y2: float, y3: float,
           origin_x: float, origin_y: float) -> tuple:
     """One quad of a pair (corners ``(x_k, y_k)`` px), as ``overlap._Quad``: (certainly convex and not
@@ -93,7 +77,7 @@ def _side(x0: float, x1: float, x2: float, x3: float, y0: float, y1: float, y2: 
             (ex0, ex1, ex2, ex3), (ey0, ey1, ey2, ey3), offset)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**EXACT)
 def _distances(x: float, y: float, ex: tuple, ey: tuple, offset: tuple) -> tuple:
     """``D_j`` of point ``(x, y)`` for the 4 edge lines ``j`` of a quad (4-tuples of :func:`_side`): its
     distance from the line (positive inside) times the edge length, px^2."""
@@ -101,7 +85,7 @@ def _distances(x: float, y: float, ex: tuple, ey: tuple, offset: tuple) -> tuple
             (y * ex[2] - x * ey[2]) - offset[2], (y * ex[3] - x * ey[3]) - offset[3])
 
 
-@numba.njit(**_JIT)
+@numba.njit(**EXACT)
 def _smallest(d: tuple, nearest: float) -> float:
     """The smallest of ``nearest`` and the ``|d_j|`` of a 4-tuple."""
     for j in range(4):
@@ -110,7 +94,7 @@ def _smallest(d: tuple, nearest: float) -> float:
     return nearest
 
 
-@numba.njit(**_JIT)
+@numba.njit(**EXACT)
 def _term(start: float, end: float, t_lo: float, t_hi: float) -> tuple[float, float]:
     """One half-plane of the Cyrus-Beck interval of an edge whose ends have ``D`` ``start`` and ``end``:
     ``t_lo`` raised to ``min(start, 0) / step`` and ``t_hi`` (``-(1 - t)``) lowered to ``min(end, 0) /
@@ -123,7 +107,7 @@ def _term(start: float, end: float, t_lo: float, t_hi: float) -> tuple[float, fl
     return (lo if lo > t_lo else t_lo), (hi if hi < t_hi else t_hi)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**EXACT)
 def _piece(start: tuple, end: tuple, cross: float) -> float:
     """``cross(start, end)`` of the piece of an edge inside the other quad, ``max((t_hi + 1) - t_lo, 0)``
     times the edge's ``cross``; ``start``, ``end``: ``D`` of its ends for the 4 edge lines (4-tuples)."""
@@ -136,7 +120,7 @@ def _piece(start: tuple, end: tuple, cross: float) -> float:
     return piece * cross
 
 
-@numba.njit(**_JIT)
+@numba.njit(**EXACT)
 def _clip(px: tuple, py: tuple, pc: tuple, qex: tuple, qey: tuple, qoff: tuple, cut: float) -> tuple[float, bool]:
     """Sum of ``cross(start, end)`` of the pieces of quad ``p``'s edges inside quad ``q`` (4-tuples of
     :func:`_side`) in ``p``'s corner order, and whether a corner of ``p`` lies within ``cut`` (px^2) of an
@@ -150,7 +134,7 @@ def _clip(px: tuple, py: tuple, pc: tuple, qex: tuple, qey: tuple, qoff: tuple, 
     return total, nearest <= cut
 
 
-@numba.njit(**_JIT)
+@numba.njit(**EXACT)
 def _pair(ax0: float, ax1: float, ax2: float, ax3: float, ay0: float, ay1: float, ay2: float, ay3: float,
           bx0: float, bx1: float, bx2: float, bx3: float, by0: float, by1: float, by2: float,
           by3: float) -> tuple[float, bool]:
@@ -175,7 +159,7 @@ def _pair(ax0: float, ax1: float, ax2: float, ax3: float, ay0: float, ay1: float
     return (iou if settled else 0.0), settled
 
 
-@numba.njit(**_PARALLEL)
+@numba.njit(**EXACT_PARALLEL)
 def jaccard_pairs(a: np.ndarray, b: np.ndarray, out: np.ndarray, settled: np.ndarray) -> int:
     """Jaccard index ``out`` ``(n,)`` of finite quads ``a[m]``, ``b[m]`` (``(n, 4, 2)`` px, float64) and
     ``settled`` ``(n,)``; returns the number of unsettled pairs (their ``out`` is 0: recompute them)."""
@@ -189,7 +173,7 @@ def jaccard_pairs(a: np.ndarray, b: np.ndarray, out: np.ndarray, settled: np.nda
     return unsettled
 
 
-@numba.njit(**_JIT)
+@numba.njit(**EXACT)
 def _opening_angle(quads: np.ndarray, index: int) -> float:
     """``rectangles.opening_angle`` of ``quads[index]`` ``(4, 2)``: radians in ``[0, pi)``."""
     dx = (quads[index, 1, 0] - quads[index, 0, 0]) + (quads[index, 2, 0] - quads[index, 3, 0])
@@ -202,7 +186,7 @@ def _opening_angle(quads: np.ndarray, index: int) -> float:
     return theta
 
 
-@numba.njit(**_PARALLEL)
+@numba.njit(**EXACT_PARALLEL)
 def metric_pairs(predictions: np.ndarray, truths: np.ndarray, offsets: np.ndarray, angle_threshold: float,
                  thresholds: np.ndarray, borderline: float, scores: np.ndarray, flags: np.ndarray) -> int:
     """The rectangle metric's pair loop: prediction ``i`` (``(N, 4, 2)`` px) against its ground truths

@@ -21,14 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-try:
-    import numba
-except ImportError as error:  # pragma: no cover - exercised only without numba installed
-    raise ImportError(
-        "graspsr_lib.sr.resize_kernel needs numba (pinned in environment.txt: numba==0.68.1 with "
-        "llvmlite==0.50.0); install it with `pip install numba==0.68.1 llvmlite==0.50.0`"
-    ) from error
-
+from graspsr_lib.common.compiled import EXACT_PARALLEL, numba
 from graspsr_lib.sr.resize import (
     _as_float_image,
     _axis_first_2d,
@@ -37,11 +30,8 @@ from graspsr_lib.sr.resize import (
     weight_matrix,
 )
 
-_JIT = {"cache": True, "nogil": True, "error_model": "numpy", "parallel": True}
-"""Compiled once and cached beside the module; numpy's floating-point error model; no ``fastmath``."""
 
-
-@numba.njit(**_JIT)
+@numba.njit(**EXACT_PARALLEL)
 def _pass(signal: np.ndarray, data: np.ndarray, indices: np.ndarray, indptr: np.ndarray, out: np.ndarray,
           rounded: np.ndarray, channels: int, to_uint8: bool, transposed: bool) -> None:
     """Resize ``signal`` ``(L, W * C)`` (any real dtype) along its first axis: value ``(i, w, c)`` is
