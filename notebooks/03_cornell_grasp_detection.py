@@ -75,6 +75,7 @@ import pandas as pd
 import torch
 
 from graspsr_lib import paths
+from graspsr_lib.common.proportions import wilson_interval
 from graspsr_lib.grasp import claims as cl
 from graspsr_lib.grasp import convergence as cv
 from graspsr_lib.grasp import experiments as ex
@@ -90,7 +91,6 @@ from graspsr_lib.grasp.sources import cornell_source, dataset_files
 from graspsr_lib.grasp.training import evaluation_samples, load_images, network_input
 from graspsr_lib.report.thesis_numbers import thesis_table
 from graspsr_lib.report.run import open_run
-from graspsr_lib.robot.trials import wilson_interval
 from graspsr_lib.robot.rendered_dataset import RenderedDatasetParams, build_rendered_dataset, clutter_root
 
 run = open_run("03_cornell_grasp_detection", output_dir, profile)

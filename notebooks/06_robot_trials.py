@@ -17,8 +17,9 @@
 # The thesis's grasp experiment (Section 2.3.2) in the simulated workspace: a Dobot-Magician-like 4-axis arm
 # with its 27.5 mm gripper, a RealSense-D435-like camera, the learned vision-to-robot calibration of
 # `02_calibration`, and six small novel objects (`graspsr_lib.robot.objects.NOVEL_OBJECTS`, never in any
-# training set). Each object is dropped at a random reachable pose `repetitions` times; the 360x360 workspace
-# crop becomes the detector's input (below), the method's top grasp is mapped with the learned calibration, the
+# training set). Each object is dropped `repetitions` times at a random pose with its whole outline inside the
+# arm's reach (`graspsr_lib.robot.placement`: a grasp on an object's far end is never out of reach); the 360x360
+# workspace crop becomes the detector's input (below), the method's top grasp is mapped with the learned calibration, the
 # gripper opens to its maximum, closes, lifts, and the trial succeeds when the object is held for 3 s
 # (`graspsr_lib.robot.trials`).
 #
@@ -37,7 +38,8 @@
 #   on the whole rendered dataset. Two reference rows frame the physics: a random grasp on the object's mask
 #   (floor) and an oracle executing the best physics-verified grasp (ceiling).
 # * **Table 2.2** with the thesis's values and 95% Wilson intervals (lower bounds in the table); the failure
-#   breakdown; **Fig 2.9** (the candy: the top-5 detections of the four methods with their probabilities on the
+#   breakdown and why grasps missed, read from the depth each plan was made from (the object under an open
+#   finger: wider than the 27.5 mm gripper there; nothing between the jaws; or between the jaws); **Fig 2.9** (the candy: the top-5 detections of the four methods with their probabilities on the
 #   same detector input, and the executed grasp); a trial strip seen by a side camera (approach, close, lift,
 #   hold); **beyond the thesis**: cluttered heaps.
 # * `graspsr calibrate SAMPLES.csv` and `graspsr detect --calibration MAP --intrinsics ...` run the same
@@ -223,6 +225,12 @@ failures = pd.concat([tr.failure_breakdown(rows).assign(protocol=name) for name,
                      ignore_index=True)
 run.write_table(failures, "failure_breakdown", caption="Failures per protocol and method: no detection, unreachable, "
                 "missed, slipped (counts over all trials)", thesis_ref="Section 2.4.2", protocol=protocol)
+misses = pd.concat([tr.miss_causes(rows).assign(protocol=name) for name, rows in runs.items()], ignore_index=True)
+run.write_table(misses, "miss_causes", caption=(
+    "Why grasps missed, per protocol and method, from the depth the plan was made from (what the robot saw before "
+    f"it moved): the object under an open finger (at least {tr.UNDER_JAWS_MIN_MM:g} mm high: wider than the open "
+    "gripper there), nothing between the jaws, or material between the jaws and none under them"),
+    thesis_ref="Section 2.4.2", protocol=protocol)
 audit = tp.arm_audit(trials)
 run.write_table(audit, "arm_audit", caption=(
     "The robot in the detector's input: arm pixels left in the inputs (simulator segmentation) and top-1 grasps "

@@ -69,3 +69,38 @@ def failure_breakdown(trials: pd.DataFrame, *, by_object: bool = False) -> pd.Da
         counts = counts.assign(_m=sort, _o=counts["object"].map(object_order).fillna(len(object_order)))
         return counts.sort_values(["_m", "_o"]).drop(columns=["_m", "_o"]).reset_index(drop=True)
     return counts.assign(_m=sort).sort_values("_m").drop(columns="_m").reset_index(drop=True)
+
+
+MISS_CAUSES: tuple[str, ...] = ("object under the open jaws", "nothing between the jaws", "between the jaws")
+"""Why a ``missed`` grasp failed, read from the depth the plan was made from (what the robot saw, before it
+moved): material under an open finger (the object is wider than the open gripper there, so the fingers
+come down on it), no material between the open jaws (the grasp is off the object), or material between
+the jaws and none under them (the grasp was feasible as seen; it was lost in closing or lifting)."""
+UNDER_JAWS_MIN_MM = 5.0
+"""Height (mm above the table) of the highest surface under an open finger from which the object counts as
+under the jaws: above the table's depth noise (about 1 mm) and above a thin part lying partly under a finger
+in a grasp that holds (the 4 mm cable shows up to 2.3 mm there)."""
+
+
+def miss_cause(jaw_gap_mm: float, under_jaws_mm: float) -> str:
+    """The :data:`MISS_CAUSES` entry of a missed grasp from its plan's ``gap_mm`` (NaN: nothing to squeeze)
+    and ``under_mm`` (mm)."""
+    if under_jaws_mm >= UNDER_JAWS_MIN_MM:
+        return MISS_CAUSES[0]
+    if not jaw_gap_mm == jaw_gap_mm:  # NaN
+        return MISS_CAUSES[1]
+    return MISS_CAUSES[2]
+
+
+def miss_causes(trials: pd.DataFrame) -> pd.DataFrame:
+    """Per method (order of appearance): ``missed`` trials and how many fall under each of
+    :data:`MISS_CAUSES` (:func:`miss_cause`), with the share of the misses with the object under the jaws."""
+    _check_trials(trials, ["method", "failure", "jaw_gap_mm", "under_jaws_mm"])
+    rows = []
+    for method, group in trials.groupby("method", sort=False):
+        missed = group[group["failure"] == "missed"]
+        causes = [miss_cause(float(g), float(u)) for g, u in zip(missed["jaw_gap_mm"], missed["under_jaws_mm"])]
+        row = {"method": method, "missed": len(missed), **{c: causes.count(c) for c in MISS_CAUSES}}
+        row["under_jaws_pct_of_missed"] = 100.0 * row[MISS_CAUSES[0]] / len(missed) if len(missed) else float("nan")
+        rows.append(row)
+    return pd.DataFrame(rows)

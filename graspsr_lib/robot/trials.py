@@ -2,7 +2,8 @@
 
 **Protocol.** After the learning-based calibration (:func:`learn_calibration`, the automatic placements of
 :mod:`graspsr_lib.robot.calibration`), each of the six novel objects is dropped ``repetitions`` times at a
-random reachable pose (:func:`place_object`). The arm is parked, the robot camera's 360x360 workspace crop
+random pose with its whole outline inside the arm's reach (:func:`~graspsr_lib.robot.placement.place_object`).
+The arm is parked, the robot camera's 360x360 workspace crop
 (:meth:`~graspsr_lib.robot.workspace.RobotWorkspace.capture_crop`) is turned into the detector's input by
 the trial's :class:`~graspsr_lib.robot.detector_view.DetectorView` (pixels outside the learned workspace
 masked, so the arm's base is never shown; the camera's own scale or a resampled one), the method's top
@@ -53,11 +54,13 @@ from graspsr_lib.robot.grasp_planning import (GRIP_DEPTH_MAX_MM, MIN_TIP_MM, TIP
                                               plan_robot_grasp, table_plane_depth)
 from graspsr_lib.robot.calibration_map import RobotCalibration, fit_calibration
 from graspsr_lib.robot.detector_view import DetectorInput, DetectorView, detector_input
-from graspsr_lib.robot.objects import NOVEL_OBJECTS, load_novel_object
+from graspsr_lib.robot.placement import (check_object_name, object_pose_mm, place_object,  # noqa: F401
+                                         settle)
 from graspsr_lib.robot.side_camera import capture_side
-from graspsr_lib.robot.trial_tables import (FAILURES, NOVEL_OBJECT_ORDER, failure_breakdown,  # noqa: F401
-                                            success_matrix, success_table, wilson_interval)
-from graspsr_lib.robot.workspace import RobotWorkspace, WorkspaceConfig, build_workspace, sample_workspace_xy
+from graspsr_lib.robot.trial_tables import (FAILURES, MISS_CAUSES, NOVEL_OBJECT_ORDER, UNDER_JAWS_MIN_MM,  # noqa: F401
+                                            failure_breakdown, miss_cause, miss_causes, success_matrix,
+                                            success_table, wilson_interval)
+from graspsr_lib.robot.workspace import RobotWorkspace, WorkspaceConfig, build_workspace
 
 HOLD_CHECK_S = 0.05
 """Interval (s) at which the hold is checked."""
@@ -121,13 +124,6 @@ class TrialConfig:
     def as_dict(self) -> dict:
         """JSON-ready protocol record."""
         return asdict(self)
-
-
-def check_object_name(name: str) -> str:
-    """``name`` if it is a novel object, else ``ValueError`` listing them."""
-    if name not in NOVEL_OBJECTS:
-        raise ValueError(f"object {name!r}: expected one of the novel objects {list(NOVEL_OBJECT_ORDER)}")
-    return name
 
 
 def trial_seed(seed: int, object_name: str, repetition: int) -> int:
@@ -348,44 +344,6 @@ def release_and_park(workspace: RobotWorkspace) -> None:
     workspace.park()
 
 
-# Objects ---------------------------------------------------------------------------------------------
-
-def settle(workspace: RobotWorkspace, bodies: Sequence[int], *, max_s: float = 3.0) -> None:
-    """Step the physics until ``bodies`` are at rest (or ``max_s`` passed)."""
-    for k in range(int(max_s / HOLD_CHECK_S)):
-        workspace.arm.step(HOLD_CHECK_S)
-        if k < 3:
-            continue
-        speeds = [np.linalg.norm(np.concatenate(p.getBaseVelocity(b, physicsClientId=workspace.client)))
-                  for b in bodies]
-        if max(speeds) < 2e-3:
-            break
-
-
-def place_object(workspace: RobotWorkspace, name: str, rng: np.random.Generator, *,
-                 xy_mm: tuple[float, float] | None = None, yaw_deg: float | None = None) -> int:
-    """Drop novel object ``name`` lying on its base at a random reachable place of the workspace with a
-    random yaw (or at ``xy_mm`` / ``yaw_deg``), 3 mm above the table, and let it settle. Returns its body id."""
-    check_object_name(name)
-    table_z = workspace.table_z_mm
-    if xy_mm is None:
-        xy_mm = tuple(float(v) for v in sample_workspace_xy(rng, 1, table_z + 7.0, workspace.config.arm)[0])
-    yaw = float(rng.uniform(0.0, 360.0)) if yaw_deg is None else float(yaw_deg)
-    position = workspace.frame.to_world(np.array([[*xy_mm, table_z + 3.0]]))[0]
-    body = load_novel_object(workspace.client, name, position.tolist(),
-                             math.radians(yaw + workspace.config.robot_yaw_deg))
-    settle(workspace, [body])
-    return body
-
-
-def object_pose_mm(workspace: RobotWorkspace, body: int) -> tuple[float, float, float]:
-    """Robot-frame ``(x, y)`` mm of a body's origin and its yaw (deg), from the simulator (reporting only)."""
-    position, orientation = p.getBasePositionAndOrientation(body, physicsClientId=workspace.client)
-    xy = workspace.frame.from_world(np.asarray(position))[0]
-    yaw = math.degrees(p.getEulerFromQuaternion(orientation)[2]) - workspace.config.robot_yaw_deg
-    return float(xy[0]), float(xy[1]), yaw
-
-
 # One trial -------------------------------------------------------------------------------------------
 
 @dataclass
@@ -394,7 +352,10 @@ class TrialResult:
     ``(x, y, z, r)`` mm/deg used (NaN when none); ``grasp_probability`` the executed detection's (NaN when
     none); ``input_arm_px`` arm pixels in the detector input and ``grasp_on_arm`` (see the module
     docstring's audit); ``input_mm_per_px`` the input's scale at its centre; ``crop_rgb``, ``crop_depth`` the crop
-    and ``input_rgb`` the detector's input; ``frames`` side-camera frames (:data:`FRAME_STAGES`) when recorded."""
+    and ``input_rgb`` the detector's input; ``frames`` side-camera frames (:data:`FRAME_STAGES`) when recorded;
+    ``jaw_gap_mm`` and ``under_jaws_mm`` the plan's :attr:`~graspsr_lib.robot.grasp_planning.GraspPlan.gap_mm`
+    and ``under_mm`` (what the depth showed between and under the open jaws; NaN without a plan), which
+    :func:`~graspsr_lib.robot.trial_tables.miss_causes` reads."""
 
     method: str
     object: str
@@ -417,6 +378,8 @@ class TrialResult:
     input_mm_per_px: float = math.nan
     input_rgb: np.ndarray | None = None
     crop_depth: np.ndarray | None = None
+    jaw_gap_mm: float = math.nan
+    under_jaws_mm: float = math.nan
 
     def as_row(self) -> dict:
         """The scalar fields, flattened for a DataFrame row (no images)."""
@@ -430,7 +393,8 @@ class TrialResult:
                 "robot_r_deg": rr, "tip_mm": self.tip_mm, "hold_time_s": self.hold_time_s,
                 "lift_rise_mm": self.lift_rise_mm, "object_x_mm": ox, "object_y_mm": oy, "object_yaw_deg": oyaw,
                 "grasp_probability": self.grasp_probability, "input_arm_px": self.input_arm_px,
-                "grasp_on_arm": self.grasp_on_arm, "input_mm_per_px": self.input_mm_per_px}
+                "grasp_on_arm": self.grasp_on_arm, "input_mm_per_px": self.input_mm_per_px,
+                "jaw_gap_mm": self.jaw_gap_mm, "under_jaws_mm": self.under_jaws_mm}
 
 
 def method_name(method: Method) -> str:
@@ -511,7 +475,8 @@ def run_trial(workspace: RobotWorkspace, calibration: RobotCalibration, method: 
         grasp_probability=observation.probability, input_arm_px=observation.input_arm_px(),
         grasp_on_arm=False if grasp is None else observation.on_arm(grasp),
         input_mm_per_px=input_mm_per_px(calibration, observation),
-        input_rgb=None if observation.view is None else observation.view.rgb, crop_depth=observation.depth)
+        input_rgb=None if observation.view is None else observation.view.rgb, crop_depth=observation.depth,
+        jaw_gap_mm=math.nan if plan is None else plan.gap_mm, under_jaws_mm=math.nan if plan is None else plan.under_mm)
 
 
 def input_mm_per_px(calibration: RobotCalibration, observation: TrialObservation) -> float:
