@@ -31,7 +31,8 @@
 #   paired per-image outcomes (the front-end rule, stated in the provenance), the SR cost in ms per frame on
 #   this CPU beside each row; a row on a network that did not converge is "not testable at this budget".
 # * **Robot check**: Table 2.2's protocol (primary, robot masked out) for Ours(360) with the robot camera
-#   reduced x4, with bicubic and with the best SR front end, same seeds and poses, Wilson intervals.
+#   reduced x4, with bicubic and with the SR front end declared before the run, same seeds and poses, Wilson
+#   intervals.
 # * **Figure**: a rendered scene at x4 (and a real one when the real Cornell dataset is a source), bicubic vs
 #   SR vs the 360 camera, with the detections.
 
@@ -52,6 +53,7 @@ lowres_epochs_x4: int = 0  # epochs of the x4 (90 px) low-resolution detectors (
 cost_repeats: int = 3  # timed frames per front end and scale (after one warm-up) [>= 1]
 require_models: bool = False  # fail naming the cache key when 03's detectors are absent (else train what 03 would)
 robot_repetitions: int = 5  # trials per object and method of the robot check (0: skip) [>= 0]
+robot_front_end: str = "EMBSR (rendered scenes)"  # the robot check's and the figure's SR front end (its label), declared before the run
 robot_calibration_placements: int = 50  # automatic placements of the calibration (as in 06) [>= 1]
 threads: int = 2  # torch threads [>= 1]
 
@@ -75,7 +77,7 @@ from graspsr_lib.robot import trial_protocols as tp
 from graspsr_lib.robot import trials as tr
 from graspsr_lib.robot.rendered_dataset import RenderedDatasetParams, build_rendered_dataset
 from graspsr_lib.runner.profiles import notebook_parameters
-from graspsr_lib.sr.experiments import resolve_device as resolve_sr_device
+from graspsr_lib.sr.experiments import cached_fingerprints, resolve_device as resolve_sr_device
 from graspsr_lib.sr.training import CONVERGENCE_RULE as SR_CONVERGENCE_RULE
 from graspsr_lib.sr_grasp import cameras as cm
 from graspsr_lib.sr_grasp import detectors as dt
@@ -180,6 +182,7 @@ photo_data = photo_sr.photo_data(photo_parameters, Path(data_dir) if data_dir el
 run.record_source("sr_train", role="source", kind=photo_data.kind, root=photo_data.root,
                   files=photo_data.train_files.values(), note=photo_data.description)
 sr_device = resolve_sr_device(photo_parameters["device"])  # 04's training device; inference runs on the CPU
+cached_before = cached_fingerprints(sr_cache)  # what the cache held before this run (the from_cache column)
 photo_modules = photo_sr.photo_modules(photo_data, settings, sr_cache, device=sr_device)
 held = val_images[:rendered_validation_images]
 hr_set = rendered_sr.rendered_hr_set(train_images, held, test_images)
@@ -188,7 +191,7 @@ rendered_settings = rendered_sr.rendered_settings(settings, iterations=rendered_
 rendered_modules = rendered_sr.rendered_modules(hr_set, rendered_settings, sr_cache, device=sr_device)
 for module in [*photo_modules.values(), *rendered_modules.values()]:
     module.model.cpu()
-modules_table = reports.modules_table({fe.PHOTOGRAPHS: photo_modules, fe.RENDERED: rendered_modules})
+modules_table = reports.modules_table({fe.PHOTOGRAPHS: photo_modules, fe.RENDERED: rendered_modules}, cached_before)
 run.write_table(modules_table, "sr_modules", caption=(
     "The SR modules behind the front ends: where trained, network, scale, iterations, whether taken from the "
     "cache, and convergence by Chapter III's rule (validation PSNR on held-apart training-side images)"),
@@ -267,6 +270,8 @@ per_image = pd.concat([r.outcomes for r in results], ignore_index=True)
 table = tb.resolution_table(long, [c.name for c in cm.CAMERAS], THRESHOLDS)
 sentence = tb.conclusion(long, "25")
 verdicts = {"conclusion (Jaccard 25%)": sentence, "conclusion (Jaccard 35%)": tb.conclusion(long, "35")}
+if caveat := tb.ensemble_caveat(long, "25"):
+    verdicts["self-ensembled rows"] = caveat
 run.write_table(table, "grasp_accuracy_vs_resolution", caption=(
     "Grasp accuracy (%) vs camera resolution: rows = the way back to 360 (and where its networks were trained), "
     "columns = camera (x1, x2, x4, low-cost) and Jaccard threshold, on the rendered test fold and the real "
@@ -279,23 +284,24 @@ run.write_table(long, "resolution_comparisons", caption=(
 run.write_table(per_image, "resolution_outcomes", caption=(
     "Per test image: scorable and whether the top-1 grasp is correct at each Jaccard threshold, per dataset, "
     "camera and row (the paired outcomes of the verdicts)"), protocol=protocol)
-print(sentence)
+print(sentence, caveat)
 table
 
 # %% [markdown]
 # ## Robot check
 #
 # Table 2.2's primary protocol (06's: top-1 grasp, the camera's own scale, robot masked out) for Ours(360) at
-# the full camera, with the robot camera reduced x4 and bicubic, and with the best SR front end on the rendered
-# x4 column at Jaccard 25% (ties: the first), same seeds and poses.
+# the full camera, with the robot camera reduced x4 and bicubic, and with the SR front end declared before the
+# run (`robot_front_end`: by default EMBSR, the thesis's chain, trained on rendered scenes, the robot's domain;
+# never chosen by its accuracy on the test images above), same seeds and poses. The detectors run on torch.
 
 # %%
+TRIAL_BACKEND = "torch"  # as in 06: the trials run the detectors on torch
 if robot_repetitions > 0:
-    best_row, best_trained_on = tb.best_front_end(long, camera="x4", threshold="25", dataset="rendered")
-    best = next(e for e in front_ends[4] if e.name == best_row and e.trained_on == best_trained_on)
-    ours_method = CropDetector(ours_transfer.model, "Ours(360)", backend="torch")
+    declared = fe.front_end_named(front_ends[4], robot_front_end)
+    ours_method = CropDetector(ours_transfer.model, "Ours(360)", backend=TRIAL_BACKEND)
     methods = [ours_method, ReducedCameraMethod(ours_method, front_ends[4][0], "Ours(360), x4 camera + bicubic"),
-               ReducedCameraMethod(ours_method, best, f"Ours(360), x4 camera + {best.label}")]
+               ReducedCameraMethod(ours_method, declared, f"Ours(360), x4 camera + {declared.label}")]
     trial_protocol = tp.declared_protocols("none")[0]
     config = tr.TrialConfig(repetitions=robot_repetitions, seed=seed, calibration_placements=robot_calibration_placements,
                             view=trial_protocol.view)
@@ -307,11 +313,13 @@ if robot_repetitions > 0:
     run.record_source("robot_simulation", role="source", kind="embedded", root=None,
                       note="PyBullet workspace of 06: 4-axis arm, D435-like camera, the six novel objects")
     robot_protocol = {**protocol, "trial": config.as_dict(), "protocol": trial_protocol.as_dict(), "objects": objects,
-                      "best_front_end": best.label, "interval": "95% Wilson score interval"}
+                      "front_end": declared.label, "front_end_choice": "declared before the run (parameter "
+                      "robot_front_end), not chosen on test accuracy", "detector_backend": TRIAL_BACKEND,
+                      "interval": "95% Wilson score interval"}
     run.write_table(success, "robot_check", caption=(
         f"Robot check: grasp success per object and method ({robot_repetitions} trials each, same poses), % with its "
         "95% Wilson interval, Ours(360) at the full camera, with the camera reduced x4 and bicubic, and with the "
-        "best SR front end"), protocol=robot_protocol, sources=["robot_simulation"])
+        f"declared SR front end ({declared.label})"), protocol=robot_protocol, sources=["robot_simulation"])
     run.write_table(robot, "robot_check_summary", caption=(
         "Robot check, average over objects: success %, 95% Wilson interval, difference from the x4 + bicubic "
         "method and whether the intervals overlap"), protocol=robot_protocol, sources=["robot_simulation"])
@@ -325,24 +333,23 @@ display_robot
 # %% [markdown]
 # ## Figure: a scene at x4
 #
-# The x4 camera view, bicubic, the best SR front end and the 360 camera, with Ours(360)'s top 3 detections
+# The x4 camera view, bicubic, the declared SR front end (`robot_front_end`) and the 360 camera, with Ours(360)'s top 3 detections
 # (thick: the top-1, green when correct at Jaccard 25%). Figures draw the sources only (never the real
 # reference subsets), so the real scene is drawn only when the real Cornell dataset is this run's source
 # (found under `data_dir`; it is then also the real half of the table, scored by the transfer Ours(360)).
 
 # %%
-best_row, best_trained_on = tb.best_front_end(long, camera="x4", threshold="25", dataset="rendered")
-best = next(e for e in front_ends[4] if e.name == best_row and e.trained_on == best_trained_on)
+declared = fe.front_end_named(front_ends[4], robot_front_end)
 scored = [k for k, s in enumerate(rendered_samples) if s.scorable]
 shown = scored[0] if scored else 0
-scene = scene_panels(ours_fold.model, rendered_samples[shown], cm.camera_named("x4"), [front_ends[4][0], best],
+scene = scene_panels(ours_fold.model, rendered_samples[shown], cm.camera_named("x4"), [front_ends[4][0], declared],
                      seed=seed, image_id=rendered_ids[shown])
 rows = [(f"rendered test image {rendered_ids[shown]}", rendered_samples[shown], scene)]
 real_scored = [k for k, s in enumerate(real_samples) if s.scorable]
 if real_role == "source" and real_scored:  # a real scene is drawn only from a real source, never a reference subset
     k = real_scored[0]
     rows.append((f"real Cornell image {real_ids[k]}", real_samples[k],
-                 scene_panels(ours_transfer.model, real_samples[k], cm.camera_named("x4"), [front_ends[4][0], best],
+                 scene_panels(ours_transfer.model, real_samples[k], cm.camera_named("x4"), [front_ends[4][0], declared],
                               seed=seed, image_id=real_ids[k])))
 real_part = f" and a real Cornell scene (image {real_ids[real_scored[0]]}, transfer Ours(360))" if len(rows) > 1 else ""
 real_note = "" if len(rows) > 1 else ("; the real scene is drawn only when the real Cornell dataset is a source "
@@ -350,7 +357,7 @@ real_note = "" if len(rows) > 1 else ("; the real scene is drawn only when the r
 fig = x4_figure(rows)
 run.write_figure(fig, "fig_x4_scene", caption=(
     f"A rendered test scene (image {rendered_ids[shown]}, fold {fold}){real_part} seen by the x4 camera, brought "
-    f"back by bicubic and by {best.label}, beside the 360 camera, with Ours(360)'s top-3 detections (thick: top-1, "
+    f"back by bicubic and by {declared.label}, beside the 360 camera, with Ours(360)'s top-3 detections (thick: top-1, "
     f"green correct / red wrong at Jaccard 25%; grey: ground truth){real_note}"),
     protocol=protocol, sources=["rendered", *(["cornell"] if len(rows) > 1 else [])])
 run.finish()

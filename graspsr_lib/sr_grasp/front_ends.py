@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -102,6 +102,15 @@ def sr_front_ends(modules: Mapping[str, TrainedModule], trained_on: str, scale: 
     steps = (("sr4to2", modules["sr4to2"]), ("sr2to1", modules["sr2to1"]))
     return ends + [FrontEnd(chain_method(name, Chain(f"EMBSR x{scale}", steps, ensemble), settings), trained_on)
                    for name, ensemble in (("EMBSR", False), ("EMBSR+", True))]
+
+
+def front_end_named(ends: Sequence[FrontEnd], label: str) -> FrontEnd:
+    """The front end of ``ends`` whose :attr:`FrontEnd.label` is ``label`` (e.g. ``EMBSR (rendered scenes)``);
+    ``ValueError`` listing the labels when none is."""
+    for end in ends:
+        if end.label == label:
+            return end
+    raise ValueError(f"front end {label!r}: expected one of {[e.label for e in ends]}")
 
 
 def cost_ms_per_frame(front_end: FrontEnd, lr_side_px: int, *, repeats: int = 3, seed: int = 0) -> float:

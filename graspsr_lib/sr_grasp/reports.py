@@ -1,7 +1,7 @@
 """The side tables of notebook 07: the SR modules behind the front ends and the detectors' convergence."""
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping, Sequence, Set as AbstractSet
 from typing import Any
 
 import pandas as pd
@@ -15,15 +15,19 @@ from graspsr_lib.sr_grasp.cameras import Camera
 from graspsr_lib.sr_grasp.detectors import Judged
 
 
-def modules_table(modules: Mapping[str, Mapping[str, TrainedModule]]) -> pd.DataFrame:
+def modules_table(modules: Mapping[str, Mapping[str, TrainedModule]], cached_before: AbstractSet[str]
+                  ) -> pd.DataFrame:
     """One line per module: ``trained_on``, ``module``, network, scale, iterations done of planned, training
-    seconds, fingerprint, and the convergence columns of :func:`graspsr_lib.sr.verdicts.convergence_columns`."""
+    seconds (summed over the sessions that trained it), ``from_cache`` (its fingerprint was in the module
+    cache before this run: :func:`graspsr_lib.sr.experiments.cached_fingerprints`), fingerprint, and the
+    convergence columns of :func:`graspsr_lib.sr.verdicts.convergence_columns`."""
     rows = []
     for trained_on, named in modules.items():
         for name, module in named.items():
             rows.append({"trained_on": trained_on, "module": name, "network": module.config.network,
                          "scale": module.config.scale, "iterations_done": module.iterations_done,
                          "iterations": module.config.iterations, "train_seconds": round(module.wall_time_s, 1),
+                         "from_cache": module.fingerprint in cached_before,
                          "fingerprint": module.fingerprint[:12], **convergence_columns(module)})
     return pd.DataFrame(rows)
 

@@ -10,7 +10,9 @@ reference images):
 * each row against bicubic (same camera, same images) by :mod:`.verdicts`, at every threshold asked for (a
   front-end row is not testable when the 360 detector or one of its SR modules did not converge);
   self-ensembled rows run only on the declared fixed subset of images (:func:`ensemble_subset`) and are
-  paired with bicubic on those images.
+  paired with bicubic on those images;
+* a front end sharing another's function (EMBSR x2 is the EDSR-PP module) is scored once; its line repeats the
+  other's and names it in ``same_as``, and :func:`graspsr_lib.sr_grasp.tables.sr_rows` does not count it again.
 
 It returns the long table (one line per dataset, camera and row) and every per-image outcome.
 """
@@ -97,7 +99,7 @@ def _line(setup: DatasetSetup, camera: Camera, row: str, trained_on: str, outcom
     line: dict[str, Any] = {"dataset": setup.name, "camera": camera.name, "row": row, "trained_on": trained_on,
                             "images": "ensemble subset" if ensemble else "all",
                             "n_scored": int(outcome["scorable"].sum()), "sr_ms_per_frame": cost_ms,
-                            "testable": testable, "untestable_reason": reason}
+                            "testable": testable, "untestable_reason": reason, "same_as": ""}
     for t in setup.thresholds:
         column = f"correct_{t}"
         line[f"acc_{t}"] = oc.accuracy_pct(outcome, column)
@@ -132,7 +134,7 @@ def evaluate_dataset(setup: DatasetSetup) -> DatasetResult:
         ends = list(setup.front_ends.get(camera.scale, ()))
         if not ends or ends[0].name != BICUBIC:
             raise ValueError(f"{setup.name}, camera {camera.name}: the first front end must be {BICUBIC}")
-        reference, scored = None, {}
+        reference, scored, first_name = None, {}, {}
         for end in ends:
             samples, views_used, used_ids = setup.samples, views, ids
             if end.self_ensemble:
@@ -141,6 +143,7 @@ def evaluate_dataset(setup: DatasetSetup) -> DatasetResult:
             if end.upscale not in scored:  # front ends sharing one function (EMBSR x2 = EDSR-PP) are scored once
                 scored[end.upscale] = oc.front_end_outcomes(setup.detector, samples, views_used, used_ids, end,
                                                             bf16=setup.bf16)
+                first_name[end.upscale] = end.name
             outcome = record(scored[end.upscale].copy(), camera, end.name, end.trained_on)
             if end.name == BICUBIC:
                 reference = outcome
@@ -149,6 +152,7 @@ def evaluate_dataset(setup: DatasetSetup) -> DatasetResult:
                                testable=not problems, reason="; ".join(problems),
                                cost_ms=setup.costs_ms.get((end.label, camera.scale), np.nan),
                                ensemble=end.self_ensemble))
+            lines[-1]["same_as"] = "" if first_name[end.upscale] == end.name else first_name[end.upscale]
         low = setup.lowres.get(camera.scale)
         if low is not None:
             outcome = record(oc.lowres_outcomes(low.model, setup.samples, views, ids, bf16=setup.bf16), camera,

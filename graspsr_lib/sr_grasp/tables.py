@@ -33,7 +33,10 @@ def resolution_table(long: pd.DataFrame, cameras: Sequence[str], thresholds: Seq
             for t in thresholds:
                 entry[f"{camera}_{t}"] = float(by_camera.loc[camera, f"acc_{t}"]) if present else np.nan
                 if camera != "x1":
-                    entry[f"{camera}_{t}_verdict"] = str(by_camera.loc[camera, f"verdict_{t}"]) if present else ""
+                    same = str(by_camera.loc[camera, "same_as"]) if present and "same_as" in by_camera.columns else ""
+                    entry[f"{camera}_{t}_verdict"] = ((f"same as {same}" if same and same != "nan"
+                                                       else str(by_camera.loc[camera, f"verdict_{t}"]))
+                                                      if present else "")
         for camera, label in (("x2", "sr_ms_x2"), ("x4", "sr_ms_x4")):
             entry[label] = float(by_camera.loc[camera, "sr_ms_per_frame"]) if camera in by_camera.index else np.nan
         entry["images"] = group["images"].iloc[0]
@@ -43,8 +46,28 @@ def resolution_table(long: pd.DataFrame, cameras: Sequence[str], thresholds: Seq
 
 
 def sr_rows(long: pd.DataFrame) -> pd.DataFrame:
-    """The lines of SR front ends (not bicubic, not the high-resolution or low-resolution-detector rows)."""
-    return long[~long["row"].isin([BICUBIC, HIGH_RESOLUTION, LOWRES_ROW]) & (long["trained_on"] != NONE)]
+    """The lines of SR front ends (not bicubic, not the high-resolution or low-resolution-detector rows), each
+    comparison once: a line repeating another front end's (``same_as``, EMBSR x2 = EDSR-PP) is left out."""
+    rows = long[~long["row"].isin([BICUBIC, HIGH_RESOLUTION, LOWRES_ROW]) & (long["trained_on"] != NONE)]
+    if "same_as" in rows.columns:
+        rows = rows[rows["same_as"].fillna("") == ""]
+    return rows
+
+
+def ensemble_caveat(long: pd.DataFrame, threshold: str = "25") -> str:
+    """What the self-ensembled rows' subset allows (empty when there are none): on ``n`` paired images McNemar's
+    test needs at least :func:`~graspsr_lib.sr_grasp.verdicts.min_discordant_to_resolve` discordant images, all
+    in the row's favour, for a verdict "helps"."""
+    rows = sr_rows(long)
+    rows = rows[rows["images"] == "ensemble subset"]
+    if rows.empty:
+        return ""
+    n = int(rows["n_scored"].max())
+    need = vd.min_discordant_to_resolve()
+    return (f"The self-ensembled rows ({', '.join(dict.fromkeys(rows['row']))}) run on a subset of at most {n} "
+            f"images: McNemar's test gives p < {vd.ALPHA} there only with at least {need} discordant images all in "
+            f"the row's favour, so a gain of {100.0 * need / n:.0f} points or more on those images is needed to "
+            f"resolve one; they can hardly show help at Jaccard {threshold}%.")
 
 
 def conclusion(long: pd.DataFrame, threshold: str = "25") -> str:
@@ -71,15 +94,3 @@ def conclusion(long: pd.DataFrame, threshold: str = "25") -> str:
         return f"SR helps at Jaccard {threshold}% on every dataset: {'; '.join(where)}."
     return (f"SR helps only in some conditions at Jaccard {threshold}%: {'; '.join(where)} "
             f"({len(helps)} of {len(testable)} testable comparisons).")
-
-
-def best_front_end(long: pd.DataFrame, *, camera: str = "x4", threshold: str = "25",
-                   dataset: str = "rendered") -> tuple[str, str]:
-    """``(row, trained_on)`` of the SR front end with the highest accuracy on ``dataset`` under ``camera``
-    among rows run on all images (ties: first); the robot check's SR front end. ``ValueError`` with none."""
-    rows = sr_rows(long)
-    rows = rows[(rows["dataset"] == dataset) & (rows["camera"] == camera) & (rows["images"] == "all")]
-    if rows.empty:
-        raise ValueError(f"best_front_end: no SR row on {dataset!r} under camera {camera!r}")
-    best = rows.iloc[int(np.argmax(rows[f"acc_{threshold}"].to_numpy(float)))]
-    return str(best["row"]), str(best["trained_on"])

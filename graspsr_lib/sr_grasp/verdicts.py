@@ -69,3 +69,12 @@ def verdict(gain_points: float, p: float, *, testable: bool) -> str:
     if p < ALPHA and gain_points > MIN_GAIN_POINTS:
         return HELPS
     return NOT_RESOLVED
+
+
+def min_discordant_to_resolve(alpha: float = ALPHA) -> int:
+    """The fewest discordant images, all in the row's favour, with which McNemar's test (as :func:`paired` runs
+    it) gives ``p < alpha``: fewer discordant images can never give :data:`HELPS`."""
+    n = 1
+    while mcnemar(n, 0).p >= alpha:
+        n += 1
+    return n

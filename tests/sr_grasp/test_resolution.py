@@ -100,6 +100,13 @@ def test_front_ends_sharing_a_function_are_scored_once() -> None:
     assert len(calls) == 3  # three images, one pass for both rows
     table = result.table.set_index("row")
     assert table.loc["EDSR-PP", "acc_25"] == table.loc["EMBSR", "acc_25"]
+    # the repeated line names the first and is counted once: one comparison, not two
+    assert table.loc["EMBSR", "same_as"] == "EDSR-PP" and table.loc["EDSR-PP", "same_as"] == ""
+    assert list(tb.sr_rows(result.table)["row"]) == ["EDSR-PP"]
+    assert "2 testable" not in tb.conclusion(result.table) and "1 testable" in tb.conclusion(result.table)
+    wide = tb.resolution_table(result.table, ["x2"], ["25"]).set_index("row")
+    assert wide.loc["EMBSR", "x2_25_verdict"] == "same as EDSR-PP"
+    assert wide.loc["EDSR-PP", "x2_25_verdict"] in vd.VERDICTS
     module = SimpleNamespace(config=SimpleNamespace(scale=2))
     x2 = {e.name: e for e in fe.sr_front_ends({"edsr_x2": module, "sr2to1": module, "sr4to2": module}, fe.RENDERED, 2,
                                               SRSettings(tile=64, overlap=8))}
@@ -134,3 +141,35 @@ def test_conclusion_follows_the_verdicts() -> None:
         "SR did not measurably help")
     assert tb.conclusion(_long({("rendered", "a"): vd.NOT_TESTABLE, ("real", "a"): vd.NOT_TESTABLE})).startswith(
         "No conclusion at this budget")
+
+
+def test_ensemble_caveat_states_what_the_subset_can_resolve() -> None:
+    # exact McNemar on (n, 0) discordant images: p = 2 / 2**n, below 0.05 from n = 6
+    assert vd.min_discordant_to_resolve() == 6
+    assert vd.mcnemar(5, 0).p >= vd.ALPHA > vd.mcnemar(6, 0).p
+    long = _long({("rendered", "a"): vd.NOT_RESOLVED}).assign(n_scored=60)
+    assert tb.ensemble_caveat(long) == ""
+    ensembled = long.iloc[[0]].assign(row="EDSR+", images="ensemble subset", n_scored=10)
+    caveat = tb.ensemble_caveat(pd.concat([long, ensembled], ignore_index=True))
+    assert "EDSR+" in caveat and "at most 10 images" in caveat and "at least 6 discordant" in caveat
+    assert "60 points" in caveat
+
+
+def test_front_end_named_finds_a_label_or_lists_them() -> None:
+    ends = [fe.bicubic_front_end(4), fe.FrontEnd(SRMethod("EMBSR", 4, _nearest(4)), fe.RENDERED)]
+    assert fe.front_end_named(ends, "EMBSR (rendered scenes)") is ends[1]
+    with pytest.raises(ValueError, match="front end 'EMBSR \\(photographs \\(04\\)\\)'.*Bicubic"):
+        fe.front_end_named(ends, "EMBSR (photographs (04))")
+
+
+def test_modules_table_says_which_modules_came_from_the_cache() -> None:
+    from graspsr_lib.sr_grasp.reports import modules_table
+
+    def module(fingerprint: str) -> SimpleNamespace:
+        return SimpleNamespace(config=SimpleNamespace(network="edsr", scale=2, iterations=10), iterations_done=10,
+                               wall_time_s=3.0, fingerprint=fingerprint, convergence=None, selected_iteration=None)
+
+    table = modules_table({fe.PHOTOGRAPHS: {"edsr_x2": module("a" * 64)}, fe.RENDERED: {"edsr_x2": module("b" * 64)}},
+                          {"a" * 64})
+    assert table["from_cache"].tolist() == [True, False]
+    assert table["trained_on"].tolist() == [fe.PHOTOGRAPHS, fe.RENDERED]
