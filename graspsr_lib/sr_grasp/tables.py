@@ -64,10 +64,13 @@ def ensemble_caveat(long: pd.DataFrame, threshold: str = "25") -> str:
         return ""
     n = int(rows["n_scored"].max())
     need = vd.min_discordant_to_resolve()
-    return (f"The self-ensembled rows ({', '.join(dict.fromkeys(rows['row']))}) run on a subset of at most {n} "
-            f"images: McNemar's test gives p < {vd.ALPHA} there only with at least {need} discordant images all in "
-            f"the row's favour, so a gain of {100.0 * need / n:.0f} points or more on those images is needed to "
-            f"resolve one; they can hardly show help at Jaccard {threshold}%.")
+    names, images = ", ".join(dict.fromkeys(rows["row"])), f"{n} image{'' if n == 1 else 's'}"
+    start = (f"The self-ensembled rows ({names}) run on a subset of at most {images}: McNemar's test gives "
+             f"p < {vd.ALPHA} only with at least {need} discordant images all in the row's favour")
+    if n < need:
+        return f"{start}, more than the subset holds, so they cannot show help at Jaccard {threshold}%."
+    return (f"{start}, a gain of {100.0 * need / n:.0f} points or more on those images; they can hardly show help "
+            f"at Jaccard {threshold}%.")
 
 
 def conclusion(long: pd.DataFrame, threshold: str = "25") -> str:

@@ -153,6 +153,8 @@ def test_ensemble_caveat_states_what_the_subset_can_resolve() -> None:
     caveat = tb.ensemble_caveat(pd.concat([long, ensembled], ignore_index=True))
     assert "EDSR+" in caveat and "at most 10 images" in caveat and "at least 6 discordant" in caveat
     assert "60 points" in caveat
+    tiny = tb.ensemble_caveat(pd.concat([long, ensembled.assign(n_scored=1)], ignore_index=True))
+    assert "at most 1 image:" in tiny and "cannot show help" in tiny and "points" not in tiny
 
 
 def test_front_end_named_finds_a_label_or_lists_them() -> None:
