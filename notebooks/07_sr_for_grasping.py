@@ -210,6 +210,7 @@ front_ends = {s: [fe.bicubic_front_end(s),
                   *fe.sr_front_ends(photo_modules, fe.PHOTOGRAPHS, s, settings),
                   *fe.sr_front_ends(rendered_modules, fe.RENDERED, s, settings)]
               for s in (2, 4)}
+declared = fe.front_end_named(front_ends[4], robot_front_end)  # the robot check's and the figure's, checked now
 costs = {(end.label, s): fe.cost_ms_per_frame(end, cm.CROP_SIZE_PX // s, repeats=cost_repeats, seed=seed)
          for s, ends in front_ends.items() for end in ends}
 pd.Series(costs, name="ms per frame")
@@ -298,7 +299,6 @@ table
 # %%
 TRIAL_BACKEND = "torch"  # as in 06: the trials run the detectors on torch
 if robot_repetitions > 0:
-    declared = fe.front_end_named(front_ends[4], robot_front_end)
     ours_method = CropDetector(ours_transfer.model, "Ours(360)", backend=TRIAL_BACKEND)
     methods = [ours_method, ReducedCameraMethod(ours_method, front_ends[4][0], "Ours(360), x4 camera + bicubic"),
                ReducedCameraMethod(ours_method, declared, f"Ours(360), x4 camera + {declared.label}")]
@@ -339,7 +339,6 @@ display_robot
 # (found under `data_dir`; it is then also the real half of the table, scored by the transfer Ours(360)).
 
 # %%
-declared = fe.front_end_named(front_ends[4], robot_front_end)
 scored = [k for k, s in enumerate(rendered_samples) if s.scorable]
 shown = scored[0] if scored else 0
 scene = scene_panels(ours_fold.model, rendered_samples[shown], cm.camera_named("x4"), [front_ends[4][0], declared],

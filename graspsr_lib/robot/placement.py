@@ -7,8 +7,11 @@ whose far end is not (the 185 mm toothbrush, the 116 mm bowl near the edge of th
 detection into an ``unreachable`` failure. :func:`place_object` therefore draws the object's place and yaw,
 drops it, and keeps it only when every point of its outline (:func:`outline_points`, from the object's
 parts, not from the image) is reachable at the table's grasp height and at the approach height above it,
-with :data:`REACH_MARGIN_MM` to spare; otherwise it removes the body and draws again from the same
-generator (deterministic for a seed).
+with :data:`REACH_MARGIN_MM` to spare towards both edges of the reach's ring; otherwise it removes the body
+and draws again from the same generator (deterministic for a seed). The outline is a set of points (box
+corners, circles of 16 points), so a long straight edge is checked at its ends: the ring's inner edge could
+cut between two of them only for an edge longer than the ring's inner radius allows, which the parts here
+are not.
 """
 from __future__ import annotations
 
@@ -26,8 +29,8 @@ from graspsr_lib.robot.workspace import RobotWorkspace, sample_workspace_xy
 SETTLE_STEP_S = 0.05
 """Physics interval (s) between the rest checks of :func:`settle`."""
 REACH_MARGIN_MM = 5.0
-"""Radial margin (mm) every outline point keeps inside the arm's reach (the arm's repeatability, the
-calibration's error and the jaw's half width beyond a grasp centre)."""
+"""Radial margin (mm) every outline point keeps inside the arm's reach, at its outer and at its inner edge
+(the arm's repeatability and the calibration's error, a few mm, beside a grasp on the outline)."""
 REACH_HEIGHTS_MM: tuple[float, float] = (7.0, 52.0)
 """Heights above the table (mm) at which an outline point must be reachable: a grasp low on the object and
 the approach from above it."""
@@ -86,12 +89,16 @@ def footprint_mm(workspace: RobotWorkspace, body: int, name: str) -> np.ndarray:
 
 def outline_reachable(points_mm: np.ndarray, table_z_mm: float, spec: MagicianSpec,
                       margin_mm: float = REACH_MARGIN_MM) -> bool:
-    """Whether every robot ``(x, y)`` of ``points_mm`` ``(N, 2)``, moved ``margin_mm`` outwards from the
-    arm's axis, is reachable at each of :data:`REACH_HEIGHTS_MM` above the table."""
+    """Whether every robot ``(x, y)`` of ``points_mm`` ``(N, 2)`` is reachable at each of
+    :data:`REACH_HEIGHTS_MM` above the table, itself and moved ``margin_mm`` towards and away from the arm's
+    axis (the reach is a ring: both its inner and its outer edge must keep the margin). A point on the axis
+    is unreachable."""
     for x, y in np.asarray(points_mm, dtype=np.float64).reshape(-1, 2):
         radial = math.hypot(x, y)
-        scale = (radial + margin_mm) / radial if radial > 0 else 1.0
-        if not all(is_reachable(x * scale, y * scale, table_z_mm + dz, 0.0, spec) for dz in REACH_HEIGHTS_MM):
+        if radial <= margin_mm:
+            return False
+        scales = (1.0 - margin_mm / radial, 1.0, 1.0 + margin_mm / radial)
+        if not all(is_reachable(x * k, y * k, table_z_mm + dz, 0.0, spec) for k in scales for dz in REACH_HEIGHTS_MM):
             return False
     return True
 
@@ -141,7 +148,8 @@ def place_object(workspace: RobotWorkspace, name: str, rng: np.random.Generator,
 
 
 def object_pose_mm(workspace: RobotWorkspace, body: int) -> tuple[float, float, float]:
-    """Robot-frame ``(x, y)`` mm of a body's origin and its yaw (deg), from the simulator (reporting only)."""
+    """Robot-frame ``(x, y)`` mm of a body's base (PyBullet's centre of mass: the link origin of the novel
+    objects, whose inertial origin is 0) and its yaw (deg), from the simulator (reporting only)."""
     position, orientation = p.getBasePositionAndOrientation(body, physicsClientId=workspace.client)
     xy = workspace.frame.from_world(np.asarray(position))[0]
     yaw = math.degrees(p.getEulerFromQuaternion(orientation)[2]) - workspace.config.robot_yaw_deg

@@ -73,9 +73,10 @@ def failure_breakdown(trials: pd.DataFrame, *, by_object: bool = False) -> pd.Da
 
 MISS_CAUSES: tuple[str, ...] = ("object under the open jaws", "nothing between the jaws", "between the jaws")
 """Why a ``missed`` grasp failed, read from the depth the plan was made from (what the robot saw, before it
-moved): material under an open finger (the object is wider than the open gripper there, so the fingers
-come down on it), no material between the open jaws (the grasp is off the object), or material between
-the jaws and none under them (the grasp was feasible as seen; it was lost in closing or lifting)."""
+moved): material under an open finger (the fingers come down on the object: it is wider than the open
+gripper there, or the grasp is off-centre on its edge), no material between the open jaws (the grasp is off
+the object), or material between the jaws and none under them (the grasp was feasible as seen; it was lost
+in closing or lifting)."""
 UNDER_JAWS_MIN_MM = 5.0
 """Height (mm above the table) of the highest surface under an open finger from which the object counts as
 under the jaws: above the table's depth noise (about 1 mm) and above a thin part lying partly under a finger
@@ -83,11 +84,14 @@ in a grasp that holds (the 4 mm cable shows up to 2.3 mm there)."""
 
 
 def miss_cause(jaw_gap_mm: float, under_jaws_mm: float) -> str:
-    """The :data:`MISS_CAUSES` entry of a missed grasp from its plan's ``gap_mm`` (NaN: nothing to squeeze)
-    and ``under_mm`` (mm)."""
+    """The :data:`MISS_CAUSES` entry of a missed grasp from its plan's ``gap_mm`` (NaN or not positive: nothing
+    to squeeze) and ``under_mm`` (mm); ``ValueError`` when ``under_mm`` is NaN (a missed grasp always had a
+    plan: the row is not from :func:`graspsr_lib.robot.trials.run_trials` of this code)."""
+    if not under_jaws_mm == under_jaws_mm:  # NaN
+        raise ValueError("miss_cause: under_jaws_mm is NaN; expected the plan's under_mm of a missed grasp")
     if under_jaws_mm >= UNDER_JAWS_MIN_MM:
         return MISS_CAUSES[0]
-    if not jaw_gap_mm == jaw_gap_mm:  # NaN
+    if not jaw_gap_mm > 0:  # NaN included
         return MISS_CAUSES[1]
     return MISS_CAUSES[2]
 

@@ -33,8 +33,9 @@ def resolution_table(long: pd.DataFrame, cameras: Sequence[str], thresholds: Seq
             for t in thresholds:
                 entry[f"{camera}_{t}"] = float(by_camera.loc[camera, f"acc_{t}"]) if present else np.nan
                 if camera != "x1":
-                    same = str(by_camera.loc[camera, "same_as"]) if present and "same_as" in by_camera.columns else ""
-                    entry[f"{camera}_{t}_verdict"] = ((f"same as {same}" if same and same != "nan"
+                    same = by_camera.loc[camera, "same_as"] if present and "same_as" in by_camera.columns else ""
+                    same = "" if pd.isna(same) else str(same)
+                    entry[f"{camera}_{t}_verdict"] = ((f"same as {same}" if same
                                                        else str(by_camera.loc[camera, f"verdict_{t}"]))
                                                       if present else "")
         for camera, label in (("x2", "sr_ms_x2"), ("x4", "sr_ms_x4")):
@@ -50,7 +51,7 @@ def sr_rows(long: pd.DataFrame) -> pd.DataFrame:
     comparison once: a line repeating another front end's (``same_as``, EMBSR x2 = EDSR-PP) is left out."""
     rows = long[~long["row"].isin([BICUBIC, HIGH_RESOLUTION, LOWRES_ROW]) & (long["trained_on"] != NONE)]
     if "same_as" in rows.columns:
-        rows = rows[rows["same_as"].fillna("") == ""]
+        rows = rows[rows["same_as"].isna() | (rows["same_as"] == "")]
     return rows
 
 

@@ -73,7 +73,10 @@ def verdict(gain_points: float, p: float, *, testable: bool) -> str:
 
 def min_discordant_to_resolve(alpha: float = ALPHA) -> int:
     """The fewest discordant images, all in the row's favour, with which McNemar's test (as :func:`paired` runs
-    it) gives ``p < alpha``: fewer discordant images can never give :data:`HELPS`."""
+    it) gives ``p < alpha``: fewer discordant images can never give :data:`HELPS`. ``ValueError`` unless
+    ``0 < alpha < 1``."""
+    if not 0.0 < alpha < 1.0:
+        raise ValueError(f"min_discordant_to_resolve: alpha = {alpha}; expected 0 < alpha < 1")
     n = 1
     while mcnemar(n, 0).p >= alpha:
         n += 1

@@ -12,7 +12,7 @@ from scipy.spatial import ConvexHull
 
 from graspsr_lib.robot import placement as pl
 from graspsr_lib.robot import trials as tr
-from graspsr_lib.robot.arm import MAGICIAN
+from graspsr_lib.robot.arm import MAGICIAN, is_reachable
 from graspsr_lib.robot.objects import NOVEL_OBJECTS, Part
 from graspsr_lib.robot.workspace import build_workspace
 
@@ -100,6 +100,34 @@ def test_an_outline_beyond_the_reach_is_refused():
     assert not pl.outline_reachable(np.array([[edge, 0.0]]), table_z, MAGICIAN, margin_mm=pl.REACH_MARGIN_MM)
 
 
+def test_the_inner_edge_of_the_reach_and_the_grasp_height_are_checked():
+    table_z = -MAGICIAN.shoulder_height_mm
+    low, high = (table_z + dz for dz in pl.REACH_HEIGHTS_MM)
+    # find where the reach's ring starts at the grasp height, along robot x
+    inner = next(x for x in np.arange(100.0, 200.0, 0.5) if is_reachable(x, 0.0, low, 0.0, MAGICIAN))
+    assert is_reachable(inner - 3.0, 0.0, high, 0.0, MAGICIAN)  # higher up the arm reaches further in
+    assert not pl.outline_reachable(np.array([[inner - 3.0, 0.0]]), table_z, MAGICIAN, margin_mm=0.0)
+    assert pl.outline_reachable(np.array([[inner + 1.0, 0.0]]), table_z, MAGICIAN, margin_mm=0.0)
+    # with the margin, a point just inside the inner edge is refused as well
+    assert not pl.outline_reachable(np.array([[inner + 1.0, 0.0]]), table_z, MAGICIAN, margin_mm=pl.REACH_MARGIN_MM)
+    assert pl.outline_reachable(np.array([[inner + pl.REACH_MARGIN_MM + 1.0, 0.0]]), table_z, MAGICIAN)
+    assert not pl.outline_reachable(np.array([[0.0, 0.0]]), table_z, MAGICIAN)
+
+
+def test_placed_outlines_are_reachable_by_the_simulators_own_shape(workspace):
+    # independent of the outline: every point where a ray hits the placed body is reachable at grasp height
+    table_z = workspace.table_z_mm
+    for name in ("toothbrush", "cable", "styrofoam_bowl"):
+        for seed in range(3):
+            body = pl.place_object(workspace, name, np.random.default_rng(seed))
+            x, y, _ = pl.object_pose_mm(workspace, body)
+            hits = _ray_hits_mm(workspace, body, (x, y), 130.0, 2.0)
+            assert len(hits) > 10
+            assert all(is_reachable(hx, hy, table_z + pl.REACH_HEIGHTS_MM[0], 0.0, MAGICIAN) for hx, hy in hits), (
+                name, seed)
+            p.removeBody(body, physicsClientId=workspace.client)
+
+
 def test_miss_causes_read_the_plans_depth_profile():
     assert tr.miss_cause(math.nan, 18.0) == "object under the open jaws"
     assert tr.miss_cause(3.0, tr.UNDER_JAWS_MIN_MM) == "object under the open jaws"
@@ -115,3 +143,6 @@ def test_miss_causes_read_the_plans_depth_profile():
     assert table.loc["b", "missed"] == 0 and math.isnan(table.loc["b", "under_jaws_pct_of_missed"])
     with pytest.raises(ValueError, match="lacks columns"):
         tr.miss_causes(trials.drop(columns="jaw_gap_mm"))
+    assert tr.miss_cause(-1.0, 0.4) == "nothing between the jaws"
+    with pytest.raises(ValueError, match="under_jaws_mm is NaN"):
+        tr.miss_cause(3.0, math.nan)

@@ -147,6 +147,9 @@ def test_ensemble_caveat_states_what_the_subset_can_resolve() -> None:
     # exact McNemar on (n, 0) discordant images: p = 2 / 2**n, below 0.05 from n = 6
     assert vd.min_discordant_to_resolve() == 6
     assert vd.mcnemar(5, 0).p >= vd.ALPHA > vd.mcnemar(6, 0).p
+    assert vd.min_discordant_to_resolve(0.01) == 8  # 2 / 2**8 = 0.0078
+    with pytest.raises(ValueError, match="alpha = 0"):
+        vd.min_discordant_to_resolve(0.0)
     long = _long({("rendered", "a"): vd.NOT_RESOLVED}).assign(n_scored=60)
     assert tb.ensemble_caveat(long) == ""
     ensembled = long.iloc[[0]].assign(row="EDSR+", images="ensemble subset", n_scored=10)
