@@ -55,7 +55,7 @@ def notebook_common(notebook: NotebookResults) -> dict[str, Any]:
 
 #: Said once above the protocol sections.
 PROTOCOLS_NOTE = ("Each notebook's data and the protocol its outputs share; an output below lists only what it "
-                  "changes. Every output `<name>` has `<name>.csv`, `.md` and `.tex` (tables) or `.png` and `.pdf` "
+                  "changes (no protocol line: its notebook's, the folder of its heading's link). Every output `<name>` has `<name>.csv`, `.md` and `.tex` (tables) or `.png` and `.pdf` "
                   "(figures) and `<name>.provenance.json` in its notebook's folder; its heading links the CSV or PNG.")
 
 
@@ -149,8 +149,6 @@ def output_section(notebook: NotebookResults, entry: dict[str, Any], common: dic
             item.removeprefix("- ") for item in protocol_lines(changes))
         lines.append(line if len(line) <= MAX_CHANGES_LINE
                      else line[:MAX_CHANGES_LINE].rsplit("; ", 1)[0] + CUT_NOTE)
-    elif entry.get("protocol"):
-        lines.append(f"- Protocol: as {protocol_link}")
     notebook_sources = {s["name"] for s in notebook.manifest.get("data_sources", [])}
     own = entry.get("data_sources", [])
     if {s["name"] for s in own} != notebook_sources:

@@ -126,3 +126,13 @@ def test_many_verdicts_of_one_output_are_counted_and_the_failing_ones_named() ->
     assert bullets == ["  - 6 verdicts, each in `04_div2k_sr/set5_benchmark.provenance.json`: holds 4; "
                        "not testable at this budget 2",
                        "  - not testable at this budget: EDSR > Bicubic at x2, EDSR+ > Bicubic at x2"]
+
+
+def test_an_output_with_its_notebooks_protocol_has_no_protocol_line() -> None:
+    nb = notebook("06_robot_trials", [])
+    entry = {"name": "t", "kind": "figure", "files": ["t.png"], "caption": "A figure.",
+             "protocol": {"trial": "top-1", "seed": 0}}
+    same = "\n".join(output_section(nb, entry, {"trial": "top-1", "seed": 0}, comparable=False))
+    assert "Protocol" not in same
+    changed = "\n".join(output_section(nb, entry, {"trial": "top-1", "seed": 1}, comparable=False))
+    assert "- Protocol: as [06_robot_trials](#protocol-06_robot_trials), with: `seed`: 0" in changed
