@@ -19,8 +19,8 @@
 # `02_calibration`, and six small novel objects (`graspsr_lib.robot.objects.NOVEL_OBJECTS`, never in any
 # training set). Each object is dropped `repetitions` times at a random pose with its whole outline inside the
 # arm's reach (`graspsr_lib.robot.placement`: a grasp on an object's far end is never out of reach); the 360x360
-# workspace crop becomes the detector's input (below), the method's top grasp is mapped with the learned calibration, the
-# gripper opens to its maximum, closes, lifts, and the trial succeeds when the object is held for 3 s
+# workspace crop becomes the detector's input (below), the method's top grasp is mapped with the learned
+# calibration, the gripper opens to its maximum, closes, lifts, and the trial succeeds when the object is held for 3 s
 # (`graspsr_lib.robot.trials`).
 #
 # * **No robot in the input**: the camera sees the arm's fixed base. Every pixel whose learned-map robot
@@ -39,9 +39,10 @@
 #   (floor) and an oracle executing the best physics-verified grasp (ceiling).
 # * **Table 2.2** with the thesis's values and 95% Wilson intervals (lower bounds in the table); the failure
 #   breakdown and why grasps missed, read from the depth each plan was made from (the object under an open
-#   finger: wider than the 27.5 mm gripper there; nothing between the jaws; or between the jaws); **Fig 2.9** (the candy: the top-5 detections of the four methods with their probabilities on the
-#   same detector input, and the executed grasp); a trial strip seen by a side camera (approach, close, lift,
-#   hold); **beyond the thesis**: cluttered heaps.
+#   finger: wider than the 27.5 mm gripper there; nothing between the jaws; or between the jaws); **Fig 2.9**
+#   (the candy: the top-5 detections of the four methods with their probabilities on the same detector input,
+#   and the executed grasp); a trial strip seen by a side camera (approach, close, lift, hold); **beyond the
+#   thesis**: cluttered heaps.
 # * `graspsr calibrate SAMPLES.csv` and `graspsr detect --calibration MAP --intrinsics ...` run the same
 #   calibration, detector input and grasp planning on a user's own robot (`graspsr_lib.robot.calibrated_detect`).
 

@@ -53,7 +53,7 @@ lowres_epochs_x4: int = 0  # epochs of the x4 (90 px) low-resolution detectors (
 cost_repeats: int = 3  # timed frames per front end and scale (after one warm-up) [>= 1]
 require_models: bool = False  # fail naming the cache key when 03's detectors are absent (else train what 03 would)
 robot_repetitions: int = 5  # trials per object and method of the robot check (0: skip) [>= 0]
-robot_front_end: str = "EMBSR (rendered scenes)"  # the robot check's and the figure's SR front end (its label), declared before the run
+robot_front_end: str = "EMBSR (rendered scenes)"  # the robot check's SR front end (a label), declared before the run
 robot_calibration_placements: int = 50  # automatic placements of the calibration (as in 06) [>= 1]
 threads: int = 2  # torch threads [>= 1]
 
@@ -333,9 +333,9 @@ display_robot
 # %% [markdown]
 # ## Figure: a scene at x4
 #
-# The x4 camera view, bicubic, the declared SR front end (`robot_front_end`) and the 360 camera, with Ours(360)'s top 3 detections
-# (thick: the top-1, green when correct at Jaccard 25%). Figures draw the sources only (never the real
-# reference subsets), so the real scene is drawn only when the real Cornell dataset is this run's source
+# The x4 camera view, bicubic, the declared SR front end (`robot_front_end`) and the 360 camera, with Ours(360)'s
+# top 3 detections (thick: the top-1, green when correct at Jaccard 25%). Figures draw the sources only (never
+# the real reference subsets), so the real scene is drawn only when the real Cornell dataset is this run's source
 # (found under `data_dir`; it is then also the real half of the table, scored by the transfer Ours(360)).
 
 # %%

@@ -55,8 +55,9 @@ def notebook_common(notebook: NotebookResults) -> dict[str, Any]:
 
 #: Said once above the protocol sections.
 PROTOCOLS_NOTE = ("Each notebook's data and the protocol its outputs share; an output below lists only what it "
-                  "changes (no protocol line: its notebook's, the folder of its heading's link). Every output `<name>` has `<name>.csv`, `.md` and `.tex` (tables) or `.png` and `.pdf` "
-                  "(figures) and `<name>.provenance.json` in its notebook's folder; its heading links the CSV or PNG.")
+                  "changes (no protocol line: its notebook's, the folder of its heading's link). Every output "
+                  "`<name>` has `<name>.csv`, `.md` and `.tex` (tables) or `.png` and `.pdf` (figures) and "
+                  "`<name>.provenance.json` in its notebook's folder; its heading links the CSV or PNG.")
 
 
 def protocol_section(notebook: NotebookResults) -> list[str]:
