@@ -159,6 +159,22 @@ def test_residual_networks_with_zero_last_layer_return_the_input(model: nn.Modul
         assert torch.equal(model(x), x)
 
 
+@pytest.mark.parametrize("builder", [lambda **k: dncnn(depth=4, width=8, **k),
+                                     lambda **k: dnresnet(n_resblocks=2, n_feats=8, **k)], ids=["dncnn", "dnresnet"])
+def test_identity_start_returns_the_input_until_trained(builder) -> None:
+    x = random_image(1, 3, 8, 8)
+    torch.manual_seed(0)
+    model = builder(identity_start=True).eval()
+    with torch.no_grad():
+        assert torch.equal(model(x), x)
+        torch.manual_seed(0)
+        assert not torch.equal(builder().eval()(x), x)  # the default start is not the identity
+    model.train()
+    loss = (model(x) - x.flip(-1)).abs().mean()
+    loss.backward()
+    assert model.tail.weight.grad.abs().sum() > 0  # a zero tail still learns
+
+
 def test_dncnn_and_dnresnet_structure() -> None:
     net = dncnn()
     convs = [m for m in net.modules() if isinstance(m, nn.Conv2d)]

@@ -46,6 +46,15 @@ def conv(in_channels: int, out_channels: int, kernel_size: int = 3, *, bias: boo
     return nn.Conv2d(in_channels, out_channels, kernel_size, padding=kernel_size // 2, bias=bias)
 
 
+def zero_conv_(layer: nn.Conv2d) -> nn.Conv2d:
+    """Set ``layer``'s weight (and bias) to zero in place: a residual branch ending in it starts as nothing,
+    so a network ``x + branch(x)`` starts as the identity. Returns ``layer``."""
+    nn.init.zeros_(layer.weight)
+    if layer.bias is not None:
+        nn.init.zeros_(layer.bias)
+    return layer
+
+
 def bicubic_upsample(x: Tensor, scale: int) -> Tensor:
     """``(N, C, H, W) -> (N, C, scale H, scale W)`` with torch's bicubic (a = -0.75, align_corners=False).
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from torch import Tensor, nn
 
-from graspsr_lib.sr.networks.common import check_image_batch, check_positive_int, conv
+from graspsr_lib.sr.networks.common import check_image_batch, check_positive_int, conv, zero_conv_
 
 
 class DnCNN(nn.Module):
@@ -31,6 +31,10 @@ class DnCNN(nn.Module):
         return x - self.tail(self.body(x))
 
 
-def dncnn(*, depth: int = 17, width: int = 64) -> DnCNN:
-    """DnCNN with 17 layers of 64 channels by default."""
-    return DnCNN(depth, width)
+def dncnn(*, depth: int = 17, width: int = 64, identity_start: bool = False) -> DnCNN:
+    """DnCNN with 17 layers of 64 channels by default. ``identity_start``: the last conv starts at zero, so
+    the untrained network returns its input (a diagnostic start: training moves away from doing nothing)."""
+    network = DnCNN(depth, width)
+    if identity_start:
+        zero_conv_(network.tail)
+    return network

@@ -11,7 +11,14 @@ from __future__ import annotations
 
 from torch import Tensor, nn
 
-from graspsr_lib.sr.networks.common import MeanShift, ResBlock, check_image_batch, check_positive_int, conv
+from graspsr_lib.sr.networks.common import (
+    MeanShift,
+    ResBlock,
+    check_image_batch,
+    check_positive_int,
+    conv,
+    zero_conv_,
+)
 
 
 class DnResNet(nn.Module):
@@ -36,7 +43,12 @@ class DnResNet(nn.Module):
 
 
 def dnresnet(
-    *, n_resblocks: int = 16, n_feats: int = 128, res_scale: float = 0.1, head_kernel: int = 7
+    *, n_resblocks: int = 16, n_feats: int = 128, res_scale: float = 0.1, head_kernel: int = 7,
+    identity_start: bool = False,
 ) -> DnResNet:
-    """DnResNet as in the authors' code by default: 7x7 head, 16 blocks x 128 channels, scaling 0.1."""
-    return DnResNet(n_resblocks, n_feats, res_scale, head_kernel)
+    """DnResNet as in the authors' code by default: 7x7 head, 16 blocks x 128 channels, scaling 0.1.
+    ``identity_start``: the tail conv starts at zero, so the untrained network returns its input."""
+    network = DnResNet(n_resblocks, n_feats, res_scale, head_kernel)
+    if identity_start:
+        zero_conv_(network.tail)
+    return network
