@@ -41,7 +41,8 @@ NOTEBOOK_04_DEFAULTS = dict(dn_blocks=4, dn_width=32, dncnn_depth=8, dncnn_width
 """Notebook 04's default-profile settings of the denoisers (its parameters cell)."""
 
 GAIN_RESOLVED_DB = 0.05
-"""A curve 'beats doing nothing' when its best point exceeds the identity's by more than this (the noise rule's floor)."""
+"""A curve 'beats doing nothing' when its best point exceeds the identity's by more than this
+(the noise rule's floor)."""
 
 
 def main() -> None:
