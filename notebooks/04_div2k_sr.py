@@ -21,9 +21,12 @@
 #   HR from 0801 for evaluation); otherwise the embedded photographs, split by scene group so that no
 #   image (and no scene) is both trained and evaluated on. Numbers on the embedded photographs are not
 #   comparable with the thesis's; the orderings are what can be compared.
-# * **EMBSR** (Fig 3.1): three x2 EDSR-PP modules (x8 -> x4 -> x2 -> x1), each trained for its own step of
-#   the MATLAB-bicubic pyramid, self-ensembled per module, the later ones re-trained sequentially on the
-#   ensemble outputs of the earlier ones. EMBSR x4 = modules 2 and 3, x2 = module 3.
+# * **EMBSR** (Fig 3.1): three x2 EDSR-PP modules (x8 -> x4 -> x2 -> x1), each for its own step of the
+#   MATLAB-bicubic pyramid, self-ensembled per module, the later ones re-trained sequentially on the
+#   ensemble outputs of the earlier ones. EMBSR x4 = modules 2 and 3, x2 = module 3. With `recycle_pyramid`
+#   (this profile; the thesis trains all three long) only module 3 (x2 -> x1) is a long training, and
+#   modules 2 and 1 are recycled from the next finer one by a short fine-tuning on their own step: the
+#   coarse levels of a few photographs hold too few pixels to train a module from scratch.
 # * **Conventions**: outputs clipped and rounded to 8 bit; the DIV2K convention of the EDSR family
 #   (RGB PSNR, shave = scale + 6) for Table 3.1, and the benchmark convention (Y, shave = scale) on Set5
 #   of the reference subset.
@@ -49,7 +52,7 @@ n_eval_images: int = 5  # evaluation HR images (DIV2K from 0801; the thesis used
 n_validation_images: int = 2  # training-side images held apart to measure convergence (never evaluated on) [>= 0]
 grey_training: bool = True  # the grey embedded photographs join the training side (embedded data only)
 sr_blocks: int = 4  # residual blocks of EDSR-PP and EDSR (thesis 32) [>= 1]
-sr_width: int = 24  # feature channels of EDSR-PP and EDSR (thesis 256) [>= 1]
+sr_width: int = 32  # feature channels of EDSR-PP and EDSR (thesis 256) [>= 1]
 sr_res_scale: float = 1.0  # residual scaling of EDSR-PP and EDSR (thesis 0.1) [> 0]
 pyramid_variant: str = "thesis"  # EDSR-PP pyramid: thesis (bins 1 to 4) or authors (identity and bins 1 to 3) [one of: thesis, authors]
 bicubic_residual: bool = True  # EDSR-PP and EDSR predict a residual over bicubic (CPU profiles; off in the thesis)
@@ -75,6 +78,7 @@ validate_every: int = 250  # iterations between validation PSNR measurements (le
 keep_best: bool = True  # each module keeps the weights of its best validation point (held-apart training-side images), not its last
 srcnn_lr: float = 0.0001  # Adam learning rate of SRCNN (higher rates kill its ReLUs under L1) [> 0]
 sequential_retraining: bool = True  # re-train EMBSR x8's later modules on the ensemble outputs of the earlier ones
+recycle_pyramid: bool = True  # fine-tune EMBSR's x4->x2 and x8->x4 modules from the finer one, no long training (thesis: off)
 self_ensemble: bool = True  # 8-variant geometric self-ensemble per module (EMBSR) and for EDSR+
 edsr_budget: str = "module"  # EDSR iterations: module (as one EMBSR module) or chain (as the whole EMBSR chain) [one of: module, chain]
 single_networks_at_x8: bool = False  # also train SRCNN and VDSR at x8 (the thesis has none)
@@ -104,7 +108,7 @@ from graspsr_lib.sr import figures as srfig
 from graspsr_lib.sr import findings, tables
 from graspsr_lib.sr import track_evaluation as te
 from graspsr_lib.sr import verdicts as vd
-from graspsr_lib.sr.embsr import embsr_chain
+from graspsr_lib.sr.embsr import embsr_chain, track1_role
 from graspsr_lib.sr.training import CONVERGENCE_RULE
 from graspsr_lib.sr.upscale import export_chains, register_chains
 
@@ -122,7 +126,8 @@ settings = ex.SRSettings(
     validation_images=n_validation_images, validate_every=validate_every, srcnn_lr=srcnn_lr, x8_patch=x8_patch,
     keep_best=keep_best,
     threads=threads or None, seed=seed,
-    sequential_retraining=sequential_retraining, self_ensemble=self_ensemble, edsr_budget=edsr_budget,
+    sequential_retraining=sequential_retraining, recycle_pyramid=recycle_pyramid, self_ensemble=self_ensemble,
+    edsr_budget=edsr_budget,
     single_networks_at_x8=single_networks_at_x8, tile=tile, overlap=overlap)
 crops = {}
 if dry_run:
@@ -344,8 +349,7 @@ run.write_figure(fig, "fig_x4_crops", sources=["sr_train", "sr_eval"], caption=c
 # results (`embsr_weights/`).
 
 # %%
-roles = {**{n: ("EMBSR long training, x2 modules" if "seq" not in n else "EMBSR sequential re-training, x2 modules")
-            for n in models.track1},
+roles = {**{n: track1_role(n, m) for n, m in models.track1.items()},
          **{f"edsr_x{s}": f"baseline x{s}" for s in models.edsr}, **{f"srcnn_x{s}": f"baseline x{s}" for s in models.srcnn},
          **{f"vdsr_x{s}": f"baseline x{s}" for s in models.vdsr}, **{n: "Table 3.2 (x4 domain)" for n in denoisers}}
 named = {**models.track1, **{f"edsr_x{s}": m for s, m in models.edsr.items()},

@@ -24,7 +24,9 @@
 # * Track 1 reuses the EMBSR x8 chain and EDSR x8 trained by `04_div2k_sr` (the same settings give the
 #   same fingerprints, so they come from the module cache); tracks 2 and 3 add one DnResNet per track
 #   (trained on registered pairs) and recycle the second and third track-1 modules by short fine-tuning:
-#   five long trainings and four recycled modules in all (Fig 3.1).
+#   five long trainings and four recycled modules in all (Fig 3.1); with `recycle_pyramid` (this profile)
+#   the x4 -> x2 and x8 -> x4 track-1 modules are recycled too: three long trainings, and the other six of
+#   Fig 3.1's nine modules recycled (the sequential re-trainings are recycled modules as well).
 # * EDSR on tracks 2 and 3 is the x4 EDSR of `04_div2k_sr`, trained on bicubic inputs, as in Figs 3.6
 #   and 3.7. Track 2/3 outputs are scored after registering each to HR by a sub-pixel translation
 #   (their inputs are not aligned with HR); the unregistered PSNR is given beside it.
@@ -48,7 +50,7 @@ n_eval_images: int = 5  # evaluation HR images (DIV2K from 0801; the thesis used
 n_validation_images: int = 2  # training-side images held apart to measure convergence (never evaluated on) [>= 0]
 grey_training: bool = True  # the grey embedded photographs join the training side (embedded data only)
 sr_blocks: int = 4  # residual blocks of EDSR-PP and EDSR (thesis 32) [>= 1]
-sr_width: int = 24  # feature channels of EDSR-PP and EDSR (thesis 256) [>= 1]
+sr_width: int = 32  # feature channels of EDSR-PP and EDSR (thesis 256) [>= 1]
 sr_res_scale: float = 1.0  # residual scaling of EDSR-PP and EDSR (thesis 0.1) [> 0]
 pyramid_variant: str = "thesis"  # EDSR-PP pyramid: thesis (bins 1 to 4) or authors (identity and bins 1 to 3) [one of: thesis, authors]
 bicubic_residual: bool = True  # EDSR-PP and EDSR predict a residual over bicubic (CPU profiles; off in the thesis)
@@ -69,6 +71,7 @@ validate_every: int = 250  # iterations between validation PSNR measurements (le
 keep_best: bool = True  # each module keeps the weights of its best validation point (held-apart training-side images), not its last
 srcnn_lr: float = 0.0001  # Adam learning rate of SRCNN (higher rates kill its ReLUs under L1) [> 0]
 sequential_retraining: bool = True  # re-train EMBSR x8's later modules on the ensemble outputs of the earlier ones
+recycle_pyramid: bool = True  # fine-tune EMBSR's x4->x2 and x8->x4 modules from the finer one, no long training (thesis: off)
 self_ensemble: bool = True  # 8-variant geometric self-ensemble per module (EMBSR) and for EDSR+
 edsr_budget: str = "module"  # EDSR iterations: module (as one EMBSR module) or chain (as the whole EMBSR chain) [one of: module, chain]
 tile: int = 256  # tile side of the inference in LR pixels [>= 1]
@@ -112,7 +115,8 @@ settings = ex.SRSettings(
     validation_images=n_validation_images, validate_every=validate_every, srcnn_lr=srcnn_lr, x8_patch=x8_patch,
     keep_best=keep_best,
     threads=threads or None, seed=seed,
-    sequential_retraining=sequential_retraining, self_ensemble=self_ensemble, edsr_budget=edsr_budget,
+    sequential_retraining=sequential_retraining, recycle_pyramid=recycle_pyramid, self_ensemble=self_ensemble,
+    edsr_budget=edsr_budget,
     tile=tile, overlap=overlap)
 crops = {}
 if dry_run:
@@ -297,12 +301,11 @@ retrained = modules_table[modules_table["module"].isin(from_04) & (modules_table
 reuse = ("all of 04_div2k_sr's modules came from the cache" if retrained.empty else
          f"trained here (not found in the cache): {', '.join(retrained)}")
 run.write_table(modules_table, "modules", sources=["sr_train"], protocol={"convergence_rule": CONVERGENCE_RULE, **recorded},
-                caption="Modules of Fig 3.1 used here: five long trainings, four recycled; convergence of the validation "
-                        "PSNR; origin cache or this run.",
+                caption="Modules of Fig 3.1 used here (the thesis: five long trainings, four recycled); convergence of the "
+                        "validation PSNR; origin cache or this run.",
                 verdicts={"reuses the modules of 04_div2k_sr": reuse,
-                          "5 long trainings and 4 recycled modules": (
-                              f"{sum(1 for n in named if n in ('sr8to4', 'sr4to2', 'sr2to1', 'dn_mild', 'dn_difficult'))}"
-                              f" long, {sum(1 for n in track_modules if n.startswith('sr'))} recycled")})
+                          "long trainings and recycled modules of the EMBSR chains (Fig 3.1: 5 and 4)":
+                              tables.recycling_count(modules_table)})
 print(reuse)
 modules_table
 

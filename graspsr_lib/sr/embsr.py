@@ -7,6 +7,12 @@ fingerprint (:func:`recipe_fingerprint`) names how its pairs are made here and t
   the bicubic pyramid of the HR image, ``x8 -> x4`` (``sr8to4``), ``x4 -> x2`` (``sr4to2``) and
   ``x2 -> x1`` (``sr2to1``). Inputs and targets are MATLAB-bicubic downscales of the same HR crop
   (:func:`pyramid_level`).
+* **Recycled pyramid** (``EMBSRConfig.recycle_pyramid``, the CPU profiles; off in the thesis, which trains
+  each of the three for 300 epochs): only ``sr2to1`` is a long training; ``sr4to2`` starts from its weights
+  and is fine-tuned on its own step's pairs (``fine_tune_iterations`` at ``fine_tune_lr``), then ``sr8to4``
+  from ``sr4to2``'s (:func:`train_pyramid_modules`). On a few photographs the coarse levels hold a quarter
+  and a sixteenth of the finest level's pixels, and a module trained on them alone learns less than the
+  finest module does (measured on the held-apart images: issue 14's closing note).
 * **Sequential re-training** (``EMBSRConfig.sequential_retraining``): ``sr4to2`` is fine-tuned on the
   (self-ensembled) outputs of ``sr8to4`` on the x8 inputs (``sr4to2_seq``), then ``sr2to1`` on the
   outputs of ``sr8to4`` and ``sr4to2_seq`` (``sr2to1_seq``).
@@ -15,7 +21,7 @@ fingerprint (:func:`recipe_fingerprint`) names how its pairs are made here and t
   second and third track-1 modules recycled: ``sr4to2`` fine-tuned on the outputs of ``dn_<track>``
   (``sr4to2_<track>``), then ``sr2to1`` fine-tuned on the outputs of ``dn_<track>`` and
   ``sr4to2_<track>`` (``sr2to1_<track>``). Five long trainings (three SR modules, two denoisers) and
-  four recycled modules, as Fig 3.1.
+  four recycled modules, as Fig 3.1 (with ``recycle_pyramid``: three long trainings and six recycled).
 
 Chains (:func:`embsr_chain`): EMBSR x8 = ``sr8to4, sr4to2(_seq), sr2to1(_seq)``; EMBSR x4 =
 ``sr4to2, sr2to1``; EMBSR x2 = ``sr2to1``; track ``t`` = ``dn_t, sr4to2_t, sr2to1_t``. Each module runs
@@ -119,7 +125,8 @@ class EMBSRConfig:
     re-trained modules (thesis: 100 epochs at 1e-5). ``rounding``: how the bicubic pyramid is rounded
     (:func:`graspsr_lib.sr.protocol.bicubic_downscale`). ``tile`` / ``overlap``: LR pixels of the tiled
     inference, also used to make the re-training inputs. ``max_shift_px``: bound of the registration
-    search, in x4 LR pixels.
+    search, in x4 LR pixels. ``recycle_pyramid``: ``sr4to2`` and ``sr8to4`` are recycled from the next finer
+    module instead of trained long (:func:`train_pyramid_modules`).
     """
 
     sr_module: TrainConfig
@@ -132,8 +139,11 @@ class EMBSRConfig:
     tile: int = 256
     overlap: int = 16
     max_shift_px: float = DEFAULT_MAX_SHIFT_PX
+    recycle_pyramid: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.recycle_pyramid, bool):
+            raise ValueError(f"recycle_pyramid must be a bool, got {self.recycle_pyramid!r}")
         if self.sr_module.scale != 2:
             raise ValueError(f"EMBSRConfig.sr_module must train x2 modules, got scale {self.sr_module.scale}")
         if self.denoiser.scale != 1:
@@ -331,20 +341,14 @@ def train_track1(
     progress: bool = True,
     device: Device = "cpu",
 ) -> dict[str, TrainedModule]:
-    """The track-1 modules, trained or loaded from the cache, in training order.
+    """The track-1 modules, trained or loaded from the cache.
 
-    Keys: ``sr8to4``, ``sr4to2``, ``sr2to1`` (long trainings), then with
+    Keys: ``sr8to4``, ``sr4to2``, ``sr2to1`` (:func:`train_pyramid_modules`), then with
     ``config.sequential_retraining`` ``sr4to2_seq`` and ``sr2to1_seq`` (module docstring).
     """
-    modules: dict[str, TrainedModule] = {}
+    modules = train_pyramid_modules(hr_set, config, tuple(TRACK1_STEPS), cache_root=cache_root, progress=progress,
+                                    device=device)
     patch = config.sr_module.patch
-    for name, step in TRACK1_STEPS.items():
-        def build(step: tuple[int, int] = step) -> list[ImagePair]:
-            return step_pairs(hr_set, step, patch=patch, multiple=TRACK1_MULTIPLE, rounding=config.rounding)[0]
-
-        data = step_fingerprint(hr_set, step, multiple=TRACK1_MULTIPLE, rounding=config.rounding)
-        modules[name] = cached_module(config.sr_module, build, data, cache_root=cache_root, progress=progress,
-                                      device=device)
     if not config.sequential_retraining:
         return modules
 
@@ -360,6 +364,67 @@ def train_track1(
                                     targets_recipe, config, cache_root, progress, device)
         producers = producers + [modules[name]]
     return modules
+
+
+PYRAMID_ORDER: tuple[str, ...] = ("sr2to1", "sr4to2", "sr8to4")
+"""The pyramid modules finest first: under ``recycle_pyramid`` each starts from the one before it."""
+
+
+def train_pyramid_modules(
+    hr_set: ImageSet,
+    config: EMBSRConfig,
+    names: Sequence[str] = tuple(TRACK1_STEPS),
+    *,
+    cache_root: Path | None = None,
+    progress: bool = True,
+    device: Device = "cpu",
+) -> dict[str, TrainedModule]:
+    """The x2 SR modules ``names`` (keys of :data:`TRACK1_STEPS`) of the bicubic pyramid of ``hr_set``,
+    trained or loaded from the cache, keyed and ordered as ``names``.
+
+    Each module learns its own step's pairs (:func:`step_pairs`). Without ``config.recycle_pyramid``
+    each is a long training (``config.sr_module``; the thesis). With it, only ``sr2to1`` is; ``sr4to2``
+    is ``sr2to1`` fine-tuned on the x4 -> x2 pairs and ``sr8to4`` is ``sr4to2`` fine-tuned on the
+    x8 -> x4 pairs (:func:`graspsr_lib.sr.training.fine_tune`, ``fine_tune_iterations`` at
+    ``fine_tune_lr``, constant rate), so a coarse module needs the finer ones (trained too, not returned).
+    """
+    unknown = [n for n in names if n not in TRACK1_STEPS]
+    if unknown:
+        raise ValueError(f"train_pyramid_modules: unknown modules {unknown}; expected names from {list(TRACK1_STEPS)}")
+    patch = config.sr_module.patch
+    wanted = set(names)
+    if config.recycle_pyramid:  # every finer module is the start of the next coarser one
+        coarsest = max(PYRAMID_ORDER.index(n) for n in names) if names else -1
+        wanted = set(PYRAMID_ORDER[: coarsest + 1])
+    trained: dict[str, TrainedModule] = {}
+    for name in PYRAMID_ORDER:
+        if name not in wanted:
+            continue
+        step = TRACK1_STEPS[name]
+
+        def build(step: tuple[int, int] = step) -> list[ImagePair]:
+            return step_pairs(hr_set, step, patch=patch, multiple=TRACK1_MULTIPLE, rounding=config.rounding)[0]
+
+        data = step_fingerprint(hr_set, step, multiple=TRACK1_MULTIPLE, rounding=config.rounding)
+        finer = PYRAMID_ORDER[PYRAMID_ORDER.index(name) - 1] if name != PYRAMID_ORDER[0] else None
+        if config.recycle_pyramid and finer is not None:
+            trained[name] = fine_tune(trained[finer], build, data, lr=config.fine_tune_lr,
+                                      iterations=config.fine_tune_iterations, cache_root=cache_root,
+                                      progress=progress, device=device)
+        else:
+            trained[name] = cached_module(config.sr_module, build, data, cache_root=cache_root, progress=progress,
+                                          device=device)
+    return {name: trained[name] for name in names}
+
+
+def track1_role(name: str, module: TrainedModule) -> str:
+    """How the track-1 module ``name`` was made, for tables and learning-curve panels: a long training, a
+    recycled pyramid module (fine-tuned from the next finer one) or a sequential re-training."""
+    if name.endswith("_seq"):
+        return "EMBSR sequential re-training, x2 modules"
+    if module.parent_fingerprint:
+        return "EMBSR recycled pyramid modules (fine-tuned from the finer), x2"
+    return "EMBSR long training, x2 modules"
 
 
 def train_denoiser(

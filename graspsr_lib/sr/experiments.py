@@ -106,7 +106,10 @@ class SRSettings:
     ``fine_tune_iterations`` at ``fine_tune_lr`` for recycled and re-trained modules. SRCNN and VDSR
     work at HR resolution on ``2 * patch`` pixel patches. ``edsr_budget``: the EDSR baseline at scale s
     is trained for the iterations of the EMBSR chain at s (``"chain"``: x2 one, x4 two, x8 three
-    long trainings plus the re-trainings) or of one module (``"module"``). ``single_networks_at_x8``:
+    long trainings plus the re-trainings; with ``recycle_pyramid`` one long training plus a fine-tuning per
+    coarser level) or of one module (``"module"``). ``recycle_pyramid``: EMBSR's ``sr4to2`` and ``sr8to4``
+    are fine-tuned from the next finer module instead of trained long
+    (:attr:`graspsr_lib.sr.embsr.EMBSRConfig.recycle_pyramid`; off in the thesis). ``single_networks_at_x8``:
     also train SRCNN and VDSR at x8 (the thesis has none). ``keep_best``: with ``validation_images``,
     every module keeps the weights of its best validation point (:attr:`TrainConfig.keep_best`).
     """
@@ -134,6 +137,7 @@ class SRSettings:
     bf16: bool = False
     seed: int = 0
     sequential_retraining: bool = True
+    recycle_pyramid: bool = False
     self_ensemble: bool = True
     edsr_budget: Budget = "chain"
     single_networks_at_x8: bool = False
@@ -205,14 +209,16 @@ class SRSettings:
             sr_module=self.train_config("edsr_pp", scale=2), denoiser=self.train_config("dnresnet"),
             fine_tune_iterations=self.fine_tune_iterations, fine_tune_lr=self.fine_tune_lr,
             sequential_retraining=self.sequential_retraining, self_ensemble=self.self_ensemble,
+            recycle_pyramid=self.recycle_pyramid,
             rounding=self.rounding, tile=self.tile, overlap=self.overlap)
 
     def edsr_iterations(self, scale: int) -> int:
         """Training iterations of the EDSR baseline at ``scale`` under ``edsr_budget``."""
         if self.edsr_budget == "module":
             return self.iterations
-        long_trainings = {2: 1, 4: 2, 8: 3}[scale]
-        retrainings = 2 if scale == 8 and self.sequential_retraining else 0
+        levels = {2: 1, 4: 2, 8: 3}[scale]
+        long_trainings = 1 if self.recycle_pyramid else levels
+        retrainings = (levels - long_trainings) + (2 if scale == 8 and self.sequential_retraining else 0)
         return long_trainings * self.iterations + retrainings * self.fine_tune_iterations
 
 

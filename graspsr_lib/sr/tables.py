@@ -143,6 +143,14 @@ def budget_table(methods: Sequence[Any], known: Mapping[str, TrainedModule]) -> 
     return pd.DataFrame(rows).astype({c: "Int64" for c in COUNT_COLUMNS if rows})
 
 
+def recycling_count(modules: pd.DataFrame) -> str:
+    """``"<n> long, <m> recycled"``: the EMBSR modules of a :func:`module_table` (every row but the
+    ``baseline`` roles) without and with a parent (a recycled module is fine-tuned from its parent)."""
+    embsr = modules[modules["role"] != "baseline"]
+    recycled = int((embsr["parent"].fillna("") != "").sum())
+    return f"{len(embsr) - recycled} long, {recycled} recycled"
+
+
 def module_table(modules: Mapping[str, TrainedModule], cached_before: set[str], roles: Mapping[str, str]
                  ) -> pd.DataFrame:
     """One row per named module: network, size, training, convergence (``converged``: NA when no validation

@@ -15,8 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from graspsr_lib.sr import experiments as sx
-from graspsr_lib.sr.embsr import TRACK1_MULTIPLE, TRACK1_STEPS, step_fingerprint, step_pairs
-from graspsr_lib.sr.training import TrainedModule, cached_module
+from graspsr_lib.sr.embsr import train_pyramid_modules
+from graspsr_lib.sr.training import TrainedModule
 
 SR_NOTEBOOK = "04_div2k_sr"
 """The notebook whose parameters decide the photograph-trained modules."""
@@ -25,7 +25,8 @@ SETTINGS_PARAMETERS: tuple[str, ...] = (
     "dncnn_depth", "dncnn_width", "vdsr_depth", "vdsr_width", "srcnn_channels", "batch_size", "patch", "iterations",
     "lr", "lr_step_fraction", "lr_decay", "fine_tune_iterations", "fine_tune_lr", "precision", "channels_last",
     "n_validation_images", "validate_every", "srcnn_lr", "x8_patch", "keep_best", "threads",
-    "sequential_retraining", "self_ensemble", "edsr_budget", "single_networks_at_x8", "tile", "overlap",
+    "sequential_retraining", "recycle_pyramid", "self_ensemble", "edsr_budget", "single_networks_at_x8", "tile",
+    "overlap",
 )
 """The parameters of :data:`SR_NOTEBOOK` that decide its settings (all of them must be given)."""
 DATA_PARAMETERS: tuple[str, ...] = ("seed", "n_train_images", "n_eval_images", "n_validation_images", "grey_training")
@@ -55,7 +56,8 @@ def settings_from_parameters(parameters: Mapping[str, Any]) -> sx.SRSettings:
         bf16=sx.training_bf16(p["precision"]), channels_last=p["channels_last"],
         validation_images=p["n_validation_images"], validate_every=p["validate_every"], srcnn_lr=p["srcnn_lr"],
         x8_patch=p["x8_patch"], keep_best=p["keep_best"], threads=p["threads"] or None, seed=p["seed"],
-        sequential_retraining=p["sequential_retraining"], self_ensemble=p["self_ensemble"],
+        sequential_retraining=p["sequential_retraining"], recycle_pyramid=p["recycle_pyramid"],
+        self_ensemble=p["self_ensemble"],
         edsr_budget=p["edsr_budget"], single_networks_at_x8=p["single_networks_at_x8"], tile=p["tile"],
         overlap=p["overlap"])
 
@@ -89,14 +91,5 @@ def photo_modules(data: sx.SRData, settings: sx.SRSettings, cache_root: Path, *,
     """:data:`MODULE_NAMES` under the keys 04 gives them (``cache_root``: 04's ``<cache>/sr_modules``)."""
     common: dict[str, Any] = {"cache_root": cache_root, "progress": progress, "device": device}
     modules = {f"edsr_x{s}": sx.train_single_network("edsr", s, data, settings, **common) for s in (2, 4)}
-    config = settings.embsr_config()
-    for name in ("sr2to1", "sr4to2"):
-        step = TRACK1_STEPS[name]
-
-        def build(step: tuple[int, int] = step) -> list:
-            return step_pairs(data.train, step, patch=config.sr_module.patch, multiple=TRACK1_MULTIPLE,
-                              rounding=config.rounding)[0]
-
-        fingerprint = step_fingerprint(data.train, step, multiple=TRACK1_MULTIPLE, rounding=config.rounding)
-        modules[name] = cached_module(config.sr_module, build, fingerprint, **common)
+    modules.update(train_pyramid_modules(data.train, settings.embsr_config(), ("sr2to1", "sr4to2"), **common))
     return modules

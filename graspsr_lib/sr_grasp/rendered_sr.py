@@ -17,7 +17,7 @@ from typing import Any
 from graspsr_lib.grasp.crop import CROP_SIZE_PX, evaluation_crop
 from graspsr_lib.grasp.training import LoadedImage
 from graspsr_lib.sr import experiments as sx
-from graspsr_lib.sr.embsr import TRACK1_MULTIPLE, TRACK1_STEPS, ImageSet, pyramid_pairs, step_fingerprint, step_pairs
+from graspsr_lib.sr.embsr import ImageSet, pyramid_pairs, step_fingerprint, train_pyramid_modules
 from graspsr_lib.sr.training import TrainedModule, cached_module
 
 
@@ -71,14 +71,5 @@ def rendered_modules(hr_set: ImageSet, settings: sx.SRSettings, cache_root: Path
 
         fingerprint = step_fingerprint(hr_set, (scale, 1), multiple=scale, rounding=settings.rounding)
         modules[f"edsr_x{scale}"] = cached_module(config, edsr_pairs, fingerprint, **common)
-    module_config = settings.train_config("edsr_pp", scale=2)
-    for name in ("sr2to1", "sr4to2"):
-        step = TRACK1_STEPS[name]
-
-        def build(step: tuple[int, int] = step) -> list:
-            return step_pairs(hr_set, step, patch=module_config.patch, multiple=TRACK1_MULTIPLE,
-                              rounding=settings.rounding)[0]
-
-        fingerprint = step_fingerprint(hr_set, step, multiple=TRACK1_MULTIPLE, rounding=settings.rounding)
-        modules[name] = cached_module(module_config, build, fingerprint, **common)
+    modules.update(train_pyramid_modules(hr_set, settings.embsr_config(), ("sr2to1", "sr4to2"), **common))
     return modules

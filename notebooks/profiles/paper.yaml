@@ -50,6 +50,7 @@ notebooks:
     fine_tune_iterations: 100000
     fine_tune_lr: 0.00001
     edsr_budget: chain
+    recycle_pyramid: false
     dncnn_depth: 17
     dncnn_width: 64
     vdsr_depth: 20
@@ -75,6 +76,7 @@ notebooks:
     fine_tune_iterations: 100000
     fine_tune_lr: 0.00001
     edsr_budget: chain
+    recycle_pyramid: false
   06_robot_trials:
     repetitions: 20
     calibration_placements: 100

@@ -23,6 +23,8 @@ from graspsr_lib.sr.embsr import (
     step_pairs,
     synthetic_track_inputs,
     track_seed,
+    track1_role,
+    train_pyramid_modules,
     train_track,
     train_track1,
     x4_target,
@@ -156,6 +158,30 @@ def test_five_long_trainings_and_four_recycled_modules(hr_set: ImageSet, cache: 
     chain = embsr_chain(modules, "difficult")
     lr = synthetic_track_inputs(hr_set, "difficult", seed=5).inputs["a"]
     assert run_chain(chain, lr, tile=64, overlap=4).shape == (96, 100, 3)
+
+
+def test_recycled_pyramid_fine_tunes_each_coarser_module_from_the_finer(hr_set: ImageSet, cache: Path) -> None:
+    config = tiny_config(recycle_pyramid=True, sequential_retraining=False, fine_tune_lr=1e-12)
+    modules = train_track1(hr_set, config, cache_root=cache, progress=False)
+    assert list(modules) == ["sr8to4", "sr4to2", "sr2to1"]
+    assert modules["sr2to1"].parent_fingerprint is None
+    assert modules["sr4to2"].parent_fingerprint == modules["sr2to1"].fingerprint
+    assert modules["sr8to4"].parent_fingerprint == modules["sr4to2"].fingerprint
+    assert modules["sr4to2"].iterations_done == config.fine_tune_iterations
+    for child, parent in (("sr4to2", "sr2to1"), ("sr8to4", "sr4to2")):  # at a rate of 1e-12: the parent's weights
+        state, parent_state = modules[child].model.state_dict(), modules[parent].model.state_dict()
+        assert max(float((state[k].float() - parent_state[k].float()).abs().max()) for k in state) < 1e-6
+    # the coarse module's own pairs: it is fine-tuned on the x4 -> x2 step, not on the parent's
+    assert modules["sr4to2"].data_fingerprint != modules["sr2to1"].data_fingerprint
+    # asking for the coarse module alone still trains its finer start, and returns only what was asked
+    only = train_pyramid_modules(hr_set, config, ("sr4to2",), cache_root=cache, progress=False)
+    assert list(only) == ["sr4to2"] and only["sr4to2"].fingerprint == modules["sr4to2"].fingerprint
+    long = train_track1(hr_set, tiny_config(sequential_retraining=False), cache_root=cache, progress=False)
+    assert all(m.parent_fingerprint is None for m in long.values())
+    assert long["sr4to2"].fingerprint != modules["sr4to2"].fingerprint
+    assert track1_role("sr4to2", modules["sr4to2"]) != track1_role("sr4to2", long["sr4to2"])
+    with pytest.raises(ValueError, match="unknown modules"):
+        train_pyramid_modules(hr_set, config, ("sr16to8",), cache_root=cache, progress=False)
 
 
 def test_registered_pairs_are_aligned_and_misaligned_pairs_are_not(hr_set: ImageSet) -> None:

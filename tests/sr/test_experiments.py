@@ -192,6 +192,9 @@ def test_settings_schedule_budgets_and_dry_run() -> None:
     assert paper.train_config("vdsr").patch == 96
     assert [paper.edsr_iterations(s) for s in (2, 4, 8)] == [300_000, 600_000, 1_100_000]
     assert ex.SRSettings(edsr_budget="module").edsr_iterations(8) == 300_000
+    recycled = ex.SRSettings(recycle_pyramid=True)  # one long training, then a fine-tuning per coarser level
+    assert [recycled.edsr_iterations(s) for s in (2, 4, 8)] == [300_000, 400_000, 700_000]
+    assert recycled.embsr_config().recycle_pyramid and not paper.embsr_config().recycle_pyramid
     dry = paper.for_dry_run()
     assert (dry.iterations, dry.fine_tune_iterations, dry.sr_width, dry.sr_blocks) == (1, 1, 256, 32)
     assert dry.train_config("edsr_pp", scale=2).lr_milestones == ()

@@ -141,3 +141,10 @@ def test_training_cost_counts_a_parent_once() -> None:
     parent = module("p", 100)
     known = {"p": parent}
     assert tables.training_cost([module("c1", 10, "p"), module("c2", 20, "p")], known) == (130, 3.0)
+
+
+def test_recycling_count_counts_modules_with_a_parent() -> None:
+    table = pd.DataFrame({"module": ["sr2to1", "sr4to2", "dn_mild", "sr4to2_mild", "edsr_x4"],
+                          "role": ["long", "recycled", "long", "recycled", "baseline"],
+                          "parent": ["", "abc", "", "def", ""]})
+    assert tables.recycling_count(table) == "2 long, 2 recycled"
