@@ -266,7 +266,10 @@ runtime
 # cropped), and the two networks trained on misaligned pairs run on the evaluation inputs as given (no
 # registration anywhere; the thesis does not say on which inputs its misaligned networks were scored). There is no bicubic row: the x4 domain has no change of size, so bicubic
 # interpolation would be the identity; the registration itself resamples the input by a sub-pixel shift.
-# Each denoiser has to beat the registered input by the noise rule. Without the real NTIRE 2018 files,
+# Each denoiser is judged against the registered input by the noise rule. Those trained on misaligned pairs
+# learn the average of the shifted targets (a blur of the shift range) and fall below it from the first
+# steps, even started as the identity (`benchmarks/diag_misaligned_denoisers.py`, `docs/protocols.md`): the
+# thesis's finding that registration is critical, not under-training. Without the real NTIRE 2018 files,
 # the inputs come from the synthetic mild track (`graspsr_lib/sr/degradations.py`; `shift_factor` widens
 # its misalignment), whose parameters are recorded below.
 
