@@ -392,13 +392,12 @@ def train_pyramid_modules(
     if unknown:
         raise ValueError(f"train_pyramid_modules: unknown modules {unknown}; expected names from {list(TRACK1_STEPS)}")
     patch = config.sr_module.patch
-    wanted = set(names)
-    if config.recycle_pyramid:  # every finer module is the start of the next coarser one
-        coarsest = max(PYRAMID_ORDER.index(n) for n in names) if names else -1
-        wanted = set(PYRAMID_ORDER[: coarsest + 1])
+    # recycled, a coarse module needs every finer one (each starts the next); long-trained, only those asked for
+    needed = PYRAMID_ORDER[: max(PYRAMID_ORDER.index(n) for n in names) + 1] if names else ()
     trained: dict[str, TrainedModule] = {}
-    for name in PYRAMID_ORDER:
-        if name not in wanted:
+    finer: TrainedModule | None = None
+    for name in needed:
+        if not config.recycle_pyramid and name not in names:
             continue
         step = TRACK1_STEPS[name]
 
@@ -406,14 +405,13 @@ def train_pyramid_modules(
             return step_pairs(hr_set, step, patch=patch, multiple=TRACK1_MULTIPLE, rounding=config.rounding)[0]
 
         data = step_fingerprint(hr_set, step, multiple=TRACK1_MULTIPLE, rounding=config.rounding)
-        finer = PYRAMID_ORDER[PYRAMID_ORDER.index(name) - 1] if name != PYRAMID_ORDER[0] else None
         if config.recycle_pyramid and finer is not None:
-            trained[name] = fine_tune(trained[finer], build, data, lr=config.fine_tune_lr,
-                                      iterations=config.fine_tune_iterations, cache_root=cache_root,
-                                      progress=progress, device=device)
+            module = fine_tune(finer, build, data, lr=config.fine_tune_lr, iterations=config.fine_tune_iterations,
+                               cache_root=cache_root, progress=progress, device=device)
         else:
-            trained[name] = cached_module(config.sr_module, build, data, cache_root=cache_root, progress=progress,
-                                          device=device)
+            module = cached_module(config.sr_module, build, data, cache_root=cache_root, progress=progress,
+                                   device=device)
+        trained[name] = finer = module
     return {name: trained[name] for name in names}
 
 
