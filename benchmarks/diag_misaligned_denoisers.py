@@ -38,7 +38,8 @@ from graspsr_lib.sr.training import train_module
 NOTEBOOK_04_DEFAULTS = dict(dn_blocks=4, dn_width=32, dncnn_depth=8, dncnn_width=32, batch_size=8, patch=32,
                             iterations=3000, lr=1e-3, lr_step_fraction=2 / 3, lr_decay=0.1, channels_last=True,
                             validation_images=2, keep_best=False, seed=0)
-"""Notebook 04's default-profile settings of the denoisers (its parameters cell)."""
+"""Notebook 04's default-profile settings of the denoisers when the recorded run was made (d564d89: 3000
+iterations; notebook 04 now trains its denoisers for ``dn_iterations`` = 6000)."""
 
 GAIN_RESOLVED_DB = 0.05
 """A curve 'beats doing nothing' when its best point exceeds the identity's by more than this

@@ -65,6 +65,7 @@ lr_step_fraction: float = 0.6666666666666666  # fraction of a long training afte
 lr_decay: float = 0.1  # factor of that drop (thesis 0.1) [> 0, <= 1]
 fine_tune_iterations: int = 500  # batches of each re-training of a recycled module (thesis 100 epochs) [>= 0]
 fine_tune_lr: float = 0.0001  # Adam learning rate of the re-training (thesis 1e-5) [> 0]
+dn_iterations: int = 6000  # batches of each denoiser's training, DnCNN and DnResNet (0: iterations, as the thesis); at 3000 DnCNN on registered pairs still rose [>= 0]
 precision: str = "auto"  # training precision: auto (bf16 only on a CPU with native bf16, else fp32), fp32 or bf16 [one of: auto, fp32, bf16]
 channels_last: bool = True  # train in the channels-last memory format (faster CPU convolutions)
 validate_every: int = 250  # iterations between validation PSNR measurements (learning curves) [>= 1]
@@ -111,7 +112,8 @@ settings = ex.SRSettings(
     sr_blocks=sr_blocks, sr_width=sr_width, sr_res_scale=sr_res_scale, pyramid_variant=pyramid_variant,
     bicubic_residual=bicubic_residual, dn_blocks=dn_blocks, dn_width=dn_width, batch_size=batch_size, patch=patch,
     iterations=iterations, lr=lr, lr_step_fraction=lr_step_fraction, lr_decay=lr_decay,
-    fine_tune_iterations=fine_tune_iterations, fine_tune_lr=fine_tune_lr, bf16=ex.training_bf16(precision), channels_last=channels_last,
+    fine_tune_iterations=fine_tune_iterations, fine_tune_lr=fine_tune_lr,
+    dn_iterations=dn_iterations or None, bf16=ex.training_bf16(precision), channels_last=channels_last,
     validation_images=n_validation_images, validate_every=validate_every, srcnn_lr=srcnn_lr, x8_patch=x8_patch,
     keep_best=keep_best,
     threads=threads or None, seed=seed,

@@ -103,7 +103,9 @@ class SRSettings:
     VDSR get it too when their builders accept a ``bicubic_residual`` argument.
     Training: ``iterations`` per long training with rate ``lr``, multiplied by ``lr_decay`` after
     the fraction ``lr_step_fraction`` of it (thesis: 300 epochs, 1e-4, x0.1 after 100 epochs);
-    ``fine_tune_iterations`` at ``fine_tune_lr`` for recycled and re-trained modules. SRCNN and VDSR
+    ``fine_tune_iterations`` at ``fine_tune_lr`` for recycled and re-trained modules; ``dn_iterations``
+    per training of a denoiser (DnCNN, DnResNet: Table 3.2 and the tracks' ``dn_*``), ``None`` for
+    ``iterations`` (the thesis trains every module alike). SRCNN and VDSR
     work at HR resolution on ``2 * patch`` pixel patches. ``edsr_budget``: the EDSR baseline at scale s
     is trained for the iterations of the EMBSR chain at s (``"chain"``: x2 one, x4 two, x8 three
     long trainings plus the re-trainings; with ``recycle_pyramid`` one long training plus a fine-tuning per
@@ -134,6 +136,7 @@ class SRSettings:
     lr_decay: float = 0.1
     fine_tune_iterations: int = 100_000
     fine_tune_lr: float = 1e-5
+    dn_iterations: int | None = None
     bf16: bool = False
     seed: int = 0
     sequential_retraining: bool = True
@@ -155,14 +158,17 @@ class SRSettings:
     def __post_init__(self) -> None:
         if self.edsr_budget not in ("chain", "module"):
             raise ValueError(f"edsr_budget must be 'chain' or 'module', got {self.edsr_budget!r}")
+        if self.dn_iterations is not None and (isinstance(self.dn_iterations, bool)
+                                               or not isinstance(self.dn_iterations, int) or self.dn_iterations < 1):
+            raise ValueError(f"dn_iterations must be an integer >= 1 or None (= iterations), got {self.dn_iterations!r}")
         if not 0 < self.lr_step_fraction <= 1:
             raise ValueError(f"lr_step_fraction must be in (0, 1], got {self.lr_step_fraction!r}")
         object.__setattr__(self, "srcnn_channels", tuple(int(c) for c in self.srcnn_channels))
 
     def for_dry_run(self) -> SRSettings:
         """One iteration of every training at these model sizes, on batches of 2 patches of 16 px, no ensemble."""
-        return dataclasses.replace(self, iterations=1, fine_tune_iterations=1, batch_size=2, patch=16,
-                                   self_ensemble=False, validation_images=0, x8_patch=16)
+        return dataclasses.replace(self, iterations=1, fine_tune_iterations=1, dn_iterations=None, batch_size=2,
+                                   patch=16, self_ensemble=False, validation_images=0, x8_patch=16)
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -174,7 +180,8 @@ class SRSettings:
 
     def train_config(self, network: str, *, scale: int = 1, iterations: int | None = None) -> TrainConfig:
         """The :class:`TrainConfig` of ``network`` (``edsr_pp``, ``edsr``, ``srcnn``, ``vdsr``, ``dncnn``,
-        ``dnresnet``) at ``scale`` for ``iterations`` (default ``self.iterations``)."""
+        ``dnresnet``) at ``scale`` for ``iterations`` (default ``self.iterations``, ``self.dn_iterations`` for
+        the denoisers when set)."""
         kwargs: dict[str, Any]
         patch = self.patch
         if network in ("edsr_pp", "edsr"):
@@ -194,7 +201,12 @@ class SRSettings:
             kwargs = {"n_resblocks": self.dn_blocks, "n_feats": self.dn_width}
         else:
             raise ValueError(f"no training settings for network {network!r}")
-        n = self.iterations if iterations is None else iterations
+        if iterations is not None:
+            n = iterations
+        elif network in ("dncnn", "dnresnet") and self.dn_iterations is not None:
+            n = self.dn_iterations
+        else:
+            n = self.iterations
         lr = self.srcnn_lr if network == "srcnn" else self.lr
         milestones = tuple((i, r * lr / self.lr) for i, r in self.schedule(n))
         return TrainConfig(network=network, network_kwargs=kwargs, scale=scale, batch_size=self.batch_size,

@@ -282,7 +282,7 @@ CONVERGENCE_MIN_GAIN_DB = 0.05
 CONVERGENCE_RULE = (
     "converged = validation PSNR (RGB, held-apart training-side images, never evaluation images) gains "
     f"less than {CONVERGENCE_MIN_GAIN_DB} dB over the last quarter of the iterations (best value after 3/4 "
-    "of the iterations minus the value at 3/4)"
+    "of the iterations minus the best value up to 3/4)"
 )
 """The rule of :func:`convergence_of`, printed with the tables that use it."""
 
@@ -300,13 +300,19 @@ class Convergence:
 def convergence_of(validation: Sequence[tuple[int, float]], iterations: int) -> Convergence | None:
     """Apply :data:`CONVERGENCE_RULE` to ``validation`` = ``[(iterations done, PSNR dB), ...]`` of a run of
     ``iterations``; ``None`` when the curve has no point at or before 3/4 of the run and one after it
-    (no curve recorded, or too few points to judge)."""
+    (no curve recorded, or too few points to judge).
+
+    The gain is that of the best value so far (the weights ``keep_best`` keeps): the best point after 3/4
+    minus the best point up to 3/4. Comparing with the single point at 3/4 instead would call a plateau
+    "rising" whenever that one point dips by validation noise (the best of several noisy points exceeds
+    one of them by about the noise's spread: on two validation images, 0.05-0.1 dB).
+    """
     quarter = 0.75 * iterations
     before = [v for i, v in validation if i <= quarter]
     after = [v for i, v in validation if i > quarter]
     if not before or not after:
         return None
-    gain = max(after) - before[-1]
+    gain = max(after) - max(before)
     return Convergence(converged=gain < CONVERGENCE_MIN_GAIN_DB, gain_db=float(gain),
                        final_db=float(validation[-1][1]))
 

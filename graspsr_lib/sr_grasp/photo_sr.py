@@ -23,7 +23,8 @@ SR_NOTEBOOK = "04_div2k_sr"
 SETTINGS_PARAMETERS: tuple[str, ...] = (
     "seed", "sr_blocks", "sr_width", "sr_res_scale", "pyramid_variant", "bicubic_residual", "dn_blocks", "dn_width",
     "dncnn_depth", "dncnn_width", "vdsr_depth", "vdsr_width", "srcnn_channels", "batch_size", "patch", "iterations",
-    "lr", "lr_step_fraction", "lr_decay", "fine_tune_iterations", "fine_tune_lr", "precision", "channels_last",
+    "lr", "lr_step_fraction", "lr_decay", "fine_tune_iterations", "fine_tune_lr", "dn_iterations", "precision",
+    "channels_last",
     "n_validation_images", "validate_every", "srcnn_lr", "x8_patch", "keep_best", "threads",
     "sequential_retraining", "recycle_pyramid", "self_ensemble", "edsr_budget", "single_networks_at_x8", "tile",
     "overlap",
@@ -53,6 +54,7 @@ def settings_from_parameters(parameters: Mapping[str, Any]) -> sx.SRSettings:
         batch_size=p["batch_size"], patch=p["patch"], iterations=p["iterations"], lr=p["lr"],
         lr_step_fraction=p["lr_step_fraction"], lr_decay=p["lr_decay"],
         fine_tune_iterations=p["fine_tune_iterations"], fine_tune_lr=p["fine_tune_lr"],
+        dn_iterations=p["dn_iterations"] or None,
         bf16=sx.training_bf16(p["precision"]), channels_last=p["channels_last"],
         validation_images=p["n_validation_images"], validate_every=p["validate_every"], srcnn_lr=p["srcnn_lr"],
         x8_patch=p["x8_patch"], keep_best=p["keep_best"], threads=p["threads"] or None, seed=p["seed"],

@@ -49,6 +49,7 @@ notebooks:
     lr_step_fraction: 0.3333333333333333
     fine_tune_iterations: 100000
     fine_tune_lr: 0.00001
+    dn_iterations: 0  # every module alike, as the thesis
     edsr_budget: chain
     recycle_pyramid: false
     dncnn_depth: 17
@@ -75,6 +76,7 @@ notebooks:
     lr_step_fraction: 0.3333333333333333
     fine_tune_iterations: 100000
     fine_tune_lr: 0.00001
+    dn_iterations: 0  # every module alike, as the thesis
     edsr_budget: chain
     recycle_pyramid: false
   06_robot_trials:

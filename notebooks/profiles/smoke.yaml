@@ -39,6 +39,7 @@ notebooks:
     patch: 16
     iterations: 20
     fine_tune_iterations: 5
+    dn_iterations: 20
     threads: 1
     dncnn_depth: 3
     dncnn_width: 8
@@ -57,6 +58,7 @@ notebooks:
     patch: 16
     iterations: 20
     fine_tune_iterations: 5
+    dn_iterations: 20
     threads: 1
   06_robot_trials:
     repetitions: 1

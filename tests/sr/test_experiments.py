@@ -202,6 +202,22 @@ def test_settings_schedule_budgets_and_dry_run() -> None:
         ex.SRSettings(edsr_budget="equal")  # type: ignore[arg-type]
 
 
+def test_denoisers_train_for_dn_iterations_and_the_rest_for_iterations() -> None:
+    settings = ex.SRSettings(iterations=3000, lr_step_fraction=2 / 3, dn_iterations=6000)
+    for network in ("dncnn", "dnresnet"):
+        config = settings.train_config(network)
+        assert (config.iterations, config.lr_milestones) == (6000, ((4000, 1e-5),)), network
+    assert settings.embsr_config().denoiser.iterations == 6000  # the tracks' dn_* modules too
+    assert settings.embsr_config().sr_module.iterations == 3000
+    assert settings.train_config("edsr", scale=4).iterations == 3000
+    assert settings.train_config("dncnn", iterations=10).iterations == 10  # an explicit count wins
+    assert ex.SRSettings(iterations=3000).train_config("dncnn").iterations == 3000  # None: as the others
+    assert settings.for_dry_run().train_config("dncnn").iterations == 1
+    for bad in (0, -5, 2.5, True):
+        with pytest.raises(ValueError, match="dn_iterations"):
+            ex.SRSettings(dn_iterations=bad)  # type: ignore[arg-type]
+
+
 def test_training_cost_counts_recycled_modules_with_their_parents() -> None:
     def module(fingerprint: str, iterations: int, parent: str | None = None) -> TrainedModule:
         return TrainedModule(model=None, config=None, fingerprint=fingerprint, data_fingerprint="d",  # type: ignore[arg-type]

@@ -253,6 +253,17 @@ def test_convergence_rule_on_curves() -> None:
     assert "0.05 dB over the last quarter" in training.CONVERGENCE_RULE
 
 
+def test_convergence_rule_compares_best_values_not_the_point_at_three_quarters() -> None:
+    # a plateau at 31 dB whose point at 3/4 dips by noise has not improved: the best so far stays 31.0
+    dip = [(i, 31.0 - (0.1 if i == 70 else 0.0) + (0.02 if i == 90 else 0.0)) for i in range(0, 101, 10)]
+    assert training.convergence_of(dip, 100).gain_db == pytest.approx(0.02)
+    assert training.convergence_of(dip, 100).converged is True
+    # a new best 0.08 dB above everything before 3/4 is still improving, dip or not
+    late_rise = [(i, 31.0 - (0.1 if i == 70 else 0.0) + (0.08 if i == 100 else 0.0)) for i in range(0, 101, 10)]
+    assert training.convergence_of(late_rise, 100).gain_db == pytest.approx(0.08)
+    assert training.convergence_of(late_rise, 100).converged is False
+
+
 def test_keep_best_returns_the_weights_of_the_best_validation_point(tmp_path: Path) -> None:
     rng = np.random.default_rng(2)
     three = []
