@@ -18,7 +18,8 @@ Writes ``results/benchmarks/misaligned_denoisers.json``: per network and trainin
 curve (iterations, RGB PSNR dB on the registered validation crops), the identity's value, the best point
 and its gain over the identity.
 
-Run: ``.venv/bin/python benchmarks/diag_misaligned_denoisers.py [--validate-every 100] [--shift-factor 1]``
+Run: ``.venv/bin/python benchmarks/diag_misaligned_denoisers.py [--validate-every 100] [--shift-factor 1]
+[--networks dncnn dnresnet] [--name misaligned_denoisers]``
 (about 4 trainings x 4-5 min on 2 cores).
 """
 from __future__ import annotations
@@ -51,6 +52,8 @@ def main() -> None:
     parser.add_argument("--validate-every", type=int, default=100, help="iterations between validation points")
     parser.add_argument("--shift-factor", type=float, default=1.0, help="notebook 04's shift_factor")
     parser.add_argument("--networks", nargs="+", default=["dncnn", "dnresnet"], choices=["dncnn", "dnresnet"])
+    parser.add_argument("--name", default="misaligned_denoisers",
+                        help="record name: results/benchmarks/<name>.json (e.g. one per shift_factor)")
     args = parser.parse_args()
     settings = ex.SRSettings(**NOTEBOOK_04_DEFAULTS, bf16=ex.training_bf16("auto"),
                              validate_every=args.validate_every)
@@ -89,7 +92,7 @@ def main() -> None:
         "validate_every": args.validate_every, "gain_resolved_db": GAIN_RESOLVED_DB, "runs": rows,
         "cpu": cpu_capabilities().as_record(),
     }
-    print(f"wrote {write_benchmark('misaligned_denoisers', record)}")
+    print(f"wrote {write_benchmark(args.name, record)}")
 
 
 if __name__ == "__main__":
