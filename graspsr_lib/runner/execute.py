@@ -174,6 +174,17 @@ def _profile_file_record(profile: Profile) -> dict[str, str] | None:
     return {"path": display_path(profile.path), "sha256": sha256_file(Path(profile.path))}
 
 
+def load_average() -> list[float] | None:
+    """The machine's 1-, 5- and 15-minute load averages (runnable processes, :func:`os.getloadavg`), rounded
+    to 2 decimals, or None where the platform has none. run.json records them at the start and the end of
+    a run, so that a wall time can be read against what else was running (2 cores: a load above 2 means
+    the run shared them)."""
+    try:
+        return [round(v, 2) for v in os.getloadavg()]
+    except (AttributeError, OSError):
+        return None
+
+
 def run_notebook(spec: NotebookSpec, profile: Profile, user_parameters: dict[str, Any], roles: DataRoles,
                  *, results_root: Path = paths.RESULTS_DIR, dry_run: bool = False,
                  results_name: str | None = None, progress_bar: bool | None = None,
@@ -221,6 +232,7 @@ def _run_locked(spec: NotebookSpec, profile: Profile, user_parameters: dict[str,
         "notebook": spec.name, "profile": profile.name, "dry_run": dry_run,
         "parameters": recorded, "data_roles": roles.as_record()}, indent=2, sort_keys=True) + "\n")
     executed = staging / f"{spec.name}.ipynb"
+    load_at_start = load_average()
     started = time.perf_counter()
     try:
         with _kernel_environment(roles):
@@ -243,8 +255,8 @@ def _run_locked(spec: NotebookSpec, profile: Profile, user_parameters: dict[str,
     wall = time.perf_counter() - started
     atomic_write_text(staging / "run.json", json.dumps({
         "notebook": spec.name, "profile": profile.name, "dry_run": dry_run, "status": "ok",
-        "wall_time_s": round(wall, 3), "parameters": recorded, "data_roles": roles.as_record(),
-        "profile_file": _profile_file_record(profile),
+        "wall_time_s": round(wall, 3), "load_average": {"start": load_at_start, "end": load_average()},
+        "parameters": recorded, "data_roles": roles.as_record(), "profile_file": _profile_file_record(profile),
         "git": git_state(), "packages": package_versions(), "machine": machine()},
         indent=2, sort_keys=True) + "\n")
     (staging / RUN_FILE).unlink()

@@ -161,7 +161,11 @@ def test_success_publishes_and_failure_keeps_previous_results(toy_dir: Path, tmp
     assert prov["protocol"] == {"rule": "x"} and prov["git"].keys() == {"commit", "dirty"}
     assert {"torch", "numpy", "pandas"} <= set(prov["packages"])
     assert (results / "toyprofile" / "notebooks" / "01_toy.ipynb").is_file()
-    assert json.loads((out / "run.json").read_text())["status"] == "ok"
+    run = json.loads((out / "run.json").read_text())
+    assert run["status"] == "ok"
+    for moment in ("start", "end"):  # what else ran beside it, for reading the wall time
+        load = run["load_average"][moment]
+        assert len(load) == 3 and all(isinstance(v, float) and v >= 0 for v in load), load
 
     again = execute.run_notebook(spec, profile, {"n_rows": 4, "scale": 1.5, "label": "x"}, roles,
                                  results_root=results, progress_bar=False)
