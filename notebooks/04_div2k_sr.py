@@ -73,6 +73,7 @@ lr_decay: float = 0.1  # factor of that drop (thesis 0.1) [> 0, <= 1]
 fine_tune_iterations: int = 500  # batches of each re-training of a recycled module (thesis 100 epochs) [>= 0]
 fine_tune_lr: float = 0.0001  # Adam learning rate of the re-training (thesis 1e-5) [> 0]
 dn_iterations: int = 6000  # batches of each denoiser's training, DnCNN and DnResNet (0: iterations, as the thesis); at 3000 DnCNN on registered pairs still rose [>= 0]
+dn_draws: int = 8  # degradation draws per training photograph for the denoisers (synthetic tracks only; 1: one, as the real NTIRE files); with one draw DnResNet learns its noise by heart [>= 1]
 precision: str = "auto"  # training precision: auto (bf16 only on a CPU with native bf16, else fp32), fp32 or bf16 [one of: auto, fp32, bf16]
 channels_last: bool = True  # train in the channels-last memory format (faster CPU convolutions)
 validate_every: int = 250  # iterations between validation PSNR measurements (learning curves) [>= 1]
@@ -278,7 +279,8 @@ runtime
 # %%
 degraded_train = ex.track_inputs(data, "mild", side="train", seed=seed, shift_factor=shift_factor)
 degraded_eval = ex.track_inputs(data, "mild", side="evaluation", seed=seed, shift_factor=shift_factor)
-denoisers = ex.train_denoisers(degraded_train, data, settings, **common)
+extra_draws = ex.denoiser_draws(data, "mild", seed=seed, draws=dn_draws, shift_factor=shift_factor)
+denoisers = ex.train_denoisers(degraded_train, data, settings, extra_draws=extra_draws, **common)
 dn_per_image = te.evaluate_denoisers(denoisers, degraded_eval, data, settings, device=device_name)
 dn_means = ev.summarise(dn_per_image, ["method"])
 table32 = tables.table_3_2(dn_means)
@@ -300,7 +302,7 @@ shifts = findings.input_shifts(degraded_eval, data.evaluation, rounding=settings
 gains = tables.registration_gain_table(dn_per_image)
 registration_note = findings.registration_note(gains, shifts, kind=degraded_eval.kind, shift_factor=shift_factor)
 dn_protocol = {**te.DENOISER_PROTOCOL.as_dict(), "track": "mild", "inputs": degraded_eval.kind,
-               "shift_factor": shift_factor, **judged, **recorded}
+               "shift_factor": shift_factor, "dn_draws_used": 1 + len(extra_draws), **judged, **recorded}
 run.write_table(table32, "table_3_2_denoisers", thesis_ref="Table 3.2", sources=["sr_train", "sr_eval"],
                 caption=f"Mean PSNR (dB) in the x4 domain against the x4 bicubic downscale of HR, on the registered "
                         f"{degraded_eval.kind} track-2 (mild) inputs of the evaluation images (the unregistered input "

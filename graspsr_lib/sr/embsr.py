@@ -23,6 +23,10 @@ fingerprint (:func:`recipe_fingerprint`) names how its pairs are made here and t
   ``sr4to2_<track>`` (``sr2to1_<track>``). Five long trainings (three SR modules, two denoisers) and
   four recycled modules, as Fig 3.1 (with ``recycle_pyramid``: three long trainings and six recycled).
 
+The inputs of tracks 2 and 3 (synthetic or real, registered) and the denoisers' pairs and training live
+in :mod:`graspsr_lib.sr.tracks`, the image sets, data fingerprints and pyramid levels in
+:mod:`graspsr_lib.sr.image_sets`; both are re-exported here.
+
 Chains (:func:`embsr_chain`): EMBSR x8 = ``sr8to4, sr4to2(_seq), sr2to1(_seq)``; EMBSR x4 =
 ``sr4to2, sr2to1``; EMBSR x2 = ``sr2to1``; track ``t`` = ``dn_t, sr4to2_t, sr2to1_t``. Each module runs
 tiled (:func:`graspsr_lib.sr.tiling.upscale_image`) with the geometric self-ensemble of its own input
@@ -38,82 +42,51 @@ the training patch are left out of that module's pairs (:func:`step_pairs` repor
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
-import torch
 
-from graspsr_lib.common.fingerprint import code_fingerprint
-from graspsr_lib.sr.datasets import div2k_pairs, read_image
-from graspsr_lib.sr.metrics import quantize_8bit
-from graspsr_lib.sr.degradations import TRACK_SETTINGS, DegradationParams, degrade_image
+from graspsr_lib.sr.image_sets import (  # noqa: F401  (re-exported: the EMBSR data layer)
+    RECIPE_ENTRY,
+    Device,
+    ImageSet,
+    bicubic_upscale,
+    check_rgb,
+    images_fingerprint,
+    pyramid_level,
+    recipe_fingerprint,
+)
 from graspsr_lib.sr.patches import ImagePair
-from graspsr_lib.sr.protocol import Rounding, bicubic_downscale, modcrop
-from graspsr_lib.sr.registration import DEFAULT_MAX_SHIFT_PX, register
-from graspsr_lib.sr.resize import imresize
+from graspsr_lib.sr.protocol import Rounding
+from graspsr_lib.sr.registration import DEFAULT_MAX_SHIFT_PX
 from graspsr_lib.sr.tiling import upscale_image
+from graspsr_lib.sr.tracks import (  # noqa: F401  (re-exported: tracks 2 and 3)
+    DEGRADED_SCALE,
+    DEGRADED_TRACKS,
+    DegradedSet,
+    check_same_names,
+    crop_border,
+    denoiser_draw_pairs,
+    denoiser_pairs,
+    real_track_inputs,
+    register_track_inputs,
+    registration_margin,
+    synthetic_track_inputs,
+    track_seed,
+    train_denoiser,
+    x4_target,
+)
 from graspsr_lib.sr.training import TrainConfig, TrainedModule, cached_module, fine_tune
-
-RECIPE_ENTRY = "graspsr_lib.sr.embsr"
-"""The module whose code fingerprint (its import closure: pyramid, degradations, registration, tiling, the
-producers' training) enters every data fingerprint made here, so that a change of how pairs are made
-changes the keys of the modules trained on them (no hand-bumped version)."""
 
 TRACK1_STEPS: dict[str, tuple[int, int]] = {"sr8to4": (8, 4), "sr4to2": (4, 2), "sr2to1": (2, 1)}
 """Track-1 module name -> (input scale, output scale) relative to HR."""
 
 TRACK1_MULTIPLE = 8
 """Track-1 training HR images are cropped to a multiple of this (the x8 chain's total scale)."""
-
-DEGRADED_SCALE = 4
-"""NTIRE 2018 tracks 2 and 3 are x4."""
-
-DEGRADED_TRACKS: tuple[str, ...] = tuple(TRACK_SETTINGS)
-"""``("mild", "difficult")``: NTIRE 2018 tracks 2 and 3."""
-
-Device = str | torch.device
-
-
-@dataclass(frozen=True)
-class ImageSet:
-    """Named uint8 RGB images ``(H, W, 3)`` and a fingerprint of their names and pixels."""
-
-    images: Mapping[str, np.ndarray]
-    fingerprint: str
-
-    @classmethod
-    def from_images(cls, images: Mapping[str, np.ndarray]) -> ImageSet:
-        """Check every image is uint8 ``(H, W, 3)`` and fingerprint the set (:func:`images_fingerprint`)."""
-        for name, image in images.items():
-            _check_rgb(image, f"image {name!r}")
-        return cls(dict(images), images_fingerprint(images))
-
-    @property
-    def names(self) -> list[str]:
-        return list(self.images)
-
-
-@dataclass(frozen=True)
-class DegradedSet:
-    """Degraded x4 inputs of one track, keyed like the HR images they come from.
-
-    ``kind``: ``"synthetic"`` (made by :mod:`graspsr_lib.sr.degradations`, ``params`` per image) or
-    ``"real"`` (NTIRE 2018 files, ``files`` per image). ``fingerprint`` covers names and pixels.
-    """
-
-    track: str
-    kind: Literal["synthetic", "real"]
-    inputs: Mapping[str, np.ndarray]
-    fingerprint: str
-    params: Mapping[str, DegradationParams] = field(default_factory=dict)
-    files: Mapping[str, Path] = field(default_factory=dict)
-
 
 @dataclass(frozen=True)
 class EMBSRConfig:
@@ -178,42 +151,6 @@ class Chain:
     @property
     def module_names(self) -> list[str]:
         return [name for name, _ in self.modules]
-
-
-def images_fingerprint(images: Mapping[str, np.ndarray]) -> str:
-    """Hex sha256 over the sorted names and each image's dtype, shape and bytes."""
-    digest = hashlib.sha256()
-    for name in sorted(images):
-        array = np.ascontiguousarray(images[name])
-        digest.update(f"{name}\0{array.dtype.str}{array.shape}\0".encode())
-        digest.update(array.tobytes())
-    return digest.hexdigest()
-
-
-def recipe_fingerprint(**parts: Any) -> str:
-    """Hex sha256 of the canonical JSON of ``parts`` and the code fingerprint of :data:`RECIPE_ENTRY`:
-    a data fingerprint (``parts`` name the recipe and the fingerprints of its inputs)."""
-    payload = {"code": code_fingerprint([RECIPE_ENTRY]), **parts}
-    return hashlib.sha256(json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
-
-
-def pyramid_level(hr: np.ndarray, scale: int, *, multiple: int, rounding: Rounding = "per_pass") -> np.ndarray:
-    """``modcrop(hr, multiple)`` MATLAB-bicubic-downscaled by ``scale`` (``scale == 1``: the crop itself).
-
-    ``hr``: uint8 ``(H, W, 3)``; ``multiple`` must be a multiple of ``scale``. Returns uint8
-    ``(H' / scale, W' / scale, 3)`` with ``H' = H - H mod multiple``.
-    """
-    if multiple % scale:
-        raise ValueError(f"pyramid_level: multiple {multiple} is not a multiple of the scale {scale}")
-    cropped = modcrop(hr, multiple)
-    if cropped.shape[0] == 0 or cropped.shape[1] == 0:
-        raise ValueError(f"pyramid_level: image of shape {hr.shape} is smaller than {multiple} x {multiple}")
-    return cropped if scale == 1 else bicubic_downscale(cropped, scale, rounding=rounding)
-
-
-def bicubic_upscale(lr: np.ndarray, scale: int) -> np.ndarray:
-    """MATLAB-bicubic ``lr`` x ``scale`` in float, rounded to 8 bit."""
-    return quantize_8bit(imresize(lr, scale))
 
 
 def pyramid_pairs(hr_set: ImageSet, scale: int, *, patch: int, rounding: Rounding, pre_upsample: bool
@@ -284,7 +221,7 @@ def run_chain(
 
     Each module's output is rounded to 8 bit before the next module (module docstring).
     """
-    _check_rgb(image, f"{chain.name} input")
+    check_rgb(image, f"{chain.name} input")
     out = image
     for _, module in chain.modules:
         out = run_module(module, out, self_ensemble=chain.self_ensemble, tile=tile, overlap=overlap, device=device)
@@ -425,49 +362,31 @@ def track1_role(name: str, module: TrainedModule) -> str:
     return "EMBSR long training, x2 modules"
 
 
-def train_denoiser(
-    train_config: TrainConfig,
-    degraded: DegradedSet,
-    hr_set: ImageSet,
-    *,
-    registered: bool,
-    rounding: Rounding = "per_pass",
-    max_shift_px: float = DEFAULT_MAX_SHIFT_PX,
-    cache_root: Path | None = None,
-    progress: bool = True,
-    device: Device = "cpu",
-) -> TrainedModule:
-    """A same-size restorer (DnResNet, DnCNN) trained on :func:`denoiser_pairs` of ``degraded``."""
-    data = recipe_fingerprint(recipe="denoiser", degraded=degraded.fingerprint, hr=hr_set.fingerprint,
-                              registered=registered, rounding=rounding, max_shift_px=max_shift_px)
-
-    def build() -> list[ImagePair]:
-        return denoiser_pairs(degraded, hr_set, registered=registered, rounding=rounding,
-                              max_shift_px=max_shift_px)
-
-    return cached_module(train_config, build, data, cache_root=cache_root, progress=progress, device=device)
-
-
 def train_track(
     degraded: DegradedSet,
     hr_set: ImageSet,
     track1: Mapping[str, TrainedModule],
     config: EMBSRConfig,
     *,
+    denoiser_draws: Sequence[DegradedSet] = (),
     cache_root: Path | None = None,
     progress: bool = True,
     device: Device = "cpu",
 ) -> dict[str, TrainedModule]:
     """Track 2 or 3 modules: ``dn_<track>`` (long), ``sr4to2_<track>``, ``sr2to1_<track>`` (recycled).
 
+    ``denoiser_draws``: further degradation draws of the training images that ``dn_<track>`` also trains
+    on (:func:`train_denoiser`'s ``extra_draws``); the recycled modules train on ``degraded`` alone.
+
     ``track1`` must hold ``sr4to2`` and ``sr2to1`` (from :func:`train_track1`); they are the parents.
     The recycled modules are fine-tuned on the outputs of the preceding modules applied to the
     registered training inputs, against the x2 bicubic downscale of HR and HR itself.
     """
     track = degraded.track
-    _check_same_names(degraded, hr_set)
+    check_same_names(degraded, hr_set)
     dn = train_denoiser(config.denoiser, degraded, hr_set, registered=True, rounding=config.rounding,
-                        max_shift_px=config.max_shift_px, cache_root=cache_root, progress=progress, device=device)
+                        max_shift_px=config.max_shift_px, extra_draws=denoiser_draws, cache_root=cache_root,
+                        progress=progress, device=device)
     modules = {f"dn_{track}": dn}
     def aligned() -> dict[str, np.ndarray]:
         registered = register_track_inputs(degraded, hr_set, rounding=config.rounding,
@@ -506,112 +425,6 @@ def embsr_chain(modules: Mapping[str, TrainedModule], scale_or_track: int | str,
     return Chain(label, tuple((n, modules[n]) for n in wanted), self_ensemble)
 
 
-def track_seed(seed: int, track: str, name: str) -> int:
-    """Per-image generator seed of a synthetic track: stable across runs, machines and image order."""
-    digest = hashlib.sha256(f"{seed}\0{track}\0{name}".encode()).digest()
-    return int.from_bytes(digest[:4], "little")
-
-
-def synthetic_track_inputs(hr_set: ImageSet, track: str, *, seed: int, shift_factor: float = 1.0) -> DegradedSet:
-    """Degrade every HR image with :func:`graspsr_lib.sr.degradations.degrade_image` (seed per image).
-
-    ``shift_factor``: misalignment range relative to the default setting (1; see
-    :func:`graspsr_lib.sr.degradations.draw_params`).
-    """
-    if track not in DEGRADED_TRACKS:
-        raise ValueError(f"unknown track {track!r}: expected one of {list(DEGRADED_TRACKS)}")
-    inputs, params = {}, {}
-    for name, hr in hr_set.images.items():
-        inputs[name], params[name] = degrade_image(hr, track, track_seed(seed, track, name),
-                                                   shift_factor=shift_factor)
-    fingerprint = recipe_fingerprint(recipe="synthetic", track=track, images=images_fingerprint(inputs),
-                                     params={n: p.as_dict() for n, p in params.items()})
-    return DegradedSet(track, "synthetic", inputs, fingerprint, params=params)
-
-
-def real_track_inputs(div2k_root: Path, split: Literal["train", "valid"], track: str,
-                      names: Sequence[str]) -> DegradedSet:
-    """The NTIRE 2018 track inputs (``DIV2K_<split>_LR_<track>/NNNNx4m.png``) of the DIV2K ids ``names``."""
-    if track not in DEGRADED_TRACKS:
-        raise ValueError(f"unknown track {track!r}: expected one of {list(DEGRADED_TRACKS)}")
-    pairs = div2k_pairs(div2k_root, split, track, [int(n) for n in names])  # type: ignore[arg-type]
-    inputs = {p.name: read_image(p.lr_paths[0]) for p in pairs}
-    files = {p.name: p.lr_paths[0] for p in pairs}
-    fingerprint = recipe_fingerprint(recipe="real", track=track, images=images_fingerprint(inputs))
-    return DegradedSet(track, "real", inputs, fingerprint, files=files)
-
-
-def register_track_inputs(
-    degraded: DegradedSet,
-    hr_set: ImageSet,
-    *,
-    rounding: Rounding = "per_pass",
-    max_shift_px: float = DEFAULT_MAX_SHIFT_PX,
-) -> dict[str, tuple[np.ndarray, tuple[float, float]]]:
-    """Each degraded input aligned to the x4 bicubic downscale of its HR image (Section 3.3.2).
-
-    Returns ``name -> (aligned uint8 (h, w, 3), (dy, dx) LR px)`` with ``aligned`` of the input's size.
-    An input whose size is not the x4 size of its (modcropped) HR image is an error naming both.
-    """
-    _check_same_names(degraded, hr_set)
-    out = {}
-    for name, lr in degraded.inputs.items():
-        target = x4_target(degraded, hr_set, name, rounding)
-        out[name] = register(lr, target, max_shift_px=max_shift_px)
-    return out
-
-
-def x4_target(degraded: DegradedSet, hr_set: ImageSet, name: str, rounding: Rounding = "per_pass") -> np.ndarray:
-    """The x4 bicubic downscale of HR ``name``, checked against the size of its degraded input."""
-    lr = degraded.inputs[name]
-    target = pyramid_level(hr_set.images[name], DEGRADED_SCALE, multiple=DEGRADED_SCALE, rounding=rounding)
-    if lr.shape != target.shape:
-        where = degraded.files.get(name, f"{degraded.kind} {degraded.track} input {name!r}")
-        raise ValueError(
-            f"degraded input {where} of shape {lr.shape} does not match HR image {name!r} of shape "
-            f"{hr_set.images[name].shape} at x{DEGRADED_SCALE} (expected {target.shape})"
-        )
-    return target
-
-
-def registration_margin(shift: tuple[float, float]) -> int:
-    """Border (pixels) that a shift by ``(dy, dx)`` fills with padding: ``ceil(max(|dy|, |dx|))``."""
-    return int(math.ceil(max(abs(shift[0]), abs(shift[1])) - 1e-9))
-
-
-def crop_border(image: np.ndarray, margin: int) -> np.ndarray:
-    """``image[m:-m, m:-m]`` (the image itself for ``m == 0``)."""
-    if margin == 0:
-        return image
-    if 2 * margin >= min(image.shape[:2]):
-        raise ValueError(f"crop_border: margin {margin} leaves nothing of an image of shape {image.shape}")
-    return image[margin:-margin, margin:-margin]
-
-
-def denoiser_pairs(
-    degraded: DegradedSet,
-    hr_set: ImageSet,
-    *,
-    registered: bool,
-    rounding: Rounding = "per_pass",
-    max_shift_px: float = DEFAULT_MAX_SHIFT_PX,
-) -> list[ImagePair]:
-    """``(input, x4 bicubic target)`` pairs of a same-size restorer, both cropped by the registration margin.
-
-    ``registered``: the input aligned to the target (thesis); else the degraded input as given
-    ("misaligned"). Both variants crop the same border (:func:`registration_margin` of the estimated
-    shift) so that they differ only in the alignment.
-    """
-    pairs = []
-    for name, (aligned, shift) in register_track_inputs(degraded, hr_set, rounding=rounding,
-                                                        max_shift_px=max_shift_px).items():
-        margin = registration_margin(shift)
-        source = aligned if registered else degraded.inputs[name]
-        target = x4_target(degraded, hr_set, name, rounding)
-        pairs.append((crop_border(source, margin), crop_border(target, margin)))
-    return pairs
-
-
 def _fine_tuned(
     parent: TrainedModule,
     producers: Sequence[TrainedModule],
@@ -648,17 +461,4 @@ def _levels(hr_set: ImageSet, scale: int, multiple: int, rounding: Rounding, pat
     """Pyramid level ``scale`` of every HR image whose level holds a training patch."""
     levels = {n: pyramid_level(hr, scale, multiple=multiple, rounding=rounding) for n, hr in hr_set.images.items()}
     return {n: level for n, level in levels.items() if min(level.shape[:2]) >= patch}
-
-
-def _check_same_names(degraded: DegradedSet, hr_set: ImageSet) -> None:
-    if set(degraded.inputs) != set(hr_set.images):
-        raise ValueError(
-            f"{degraded.track} inputs {sorted(degraded.inputs)} do not match the HR images {sorted(hr_set.images)}"
-        )
-
-
-def _check_rgb(image: np.ndarray, what: str) -> None:
-    if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
-        raise ValueError(f"{what}: expected a uint8 RGB image (H, W, 3), got "
-                         f"{getattr(image, 'dtype', type(image).__name__)} {getattr(image, 'shape', '')}")
 

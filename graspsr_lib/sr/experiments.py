@@ -8,7 +8,8 @@
 * Training: :func:`train_sr_models` (Table 3.1), :func:`train_denoisers` (Table 3.2), and
   :func:`graspsr_lib.sr.embsr.train_track` for tracks 2 and 3; everything through the module cache,
   so a notebook reuses what another trained with the same settings and data. :func:`track_inputs`:
-  the degraded x4 inputs of tracks 2 and 3 (real or synthetic, ``shift_factor`` for a harder setting).
+  the degraded x4 inputs of tracks 2 and 3 (real or synthetic, ``shift_factor`` for a harder setting);
+  :func:`denoiser_draws`: further degradation draws of the training images for the denoisers.
 
 Evaluation (protocols, pairs, methods, scoring) is :mod:`graspsr_lib.sr.evaluation`; tables
 :mod:`graspsr_lib.sr.tables`; verdicts by the noise rule :mod:`graspsr_lib.sr.verdicts`; figures
@@ -17,9 +18,10 @@ Evaluation (protocols, pairs, methods, scoring) is :mod:`graspsr_lib.sr.evaluati
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import inspect
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -360,12 +362,14 @@ def train_sr_models(data: SRData, settings: SRSettings, *, cache_root: Path | No
     return models
 
 
-def train_denoisers(degraded: DegradedSet, data: SRData, settings: SRSettings, *, cache_root: Path | None = None,
+def train_denoisers(degraded: DegradedSet, data: SRData, settings: SRSettings, *,
+                    extra_draws: Sequence[DegradedSet] = (), cache_root: Path | None = None,
                     progress: bool = True, device: str = "cpu") -> dict[str, TrainedModule]:
-    """The four networks of Table 3.2, keyed by the thesis's method names (:data:`DENOISER_METHODS`)."""
+    """The four networks of Table 3.2, keyed by the thesis's method names (:data:`DENOISER_METHODS`), each
+    trained on ``degraded`` and ``extra_draws`` (:func:`denoiser_draws`)."""
     return {name: train_denoiser(settings.train_config(network), degraded, data.train, registered=registered,
-                                 rounding=settings.rounding, cache_root=cache_root, progress=progress,
-                                 device=device)
+                                 rounding=settings.rounding, extra_draws=extra_draws, cache_root=cache_root,
+                                 progress=progress, device=device)
             for name, (network, registered) in DENOISER_METHODS.items()}
 
 
@@ -379,15 +383,47 @@ def track_inputs(data: SRData, track: str, *, side: Literal["train", "evaluation
     The real files cannot be made harder: ``shift_factor != 1`` with them is an error.
     """
     images = data.train if side == "train" else data.evaluation
-    if data.div2k_root is not None and not data.cropped:
+    folder = real_track_folder(data, track, side=side)
+    if folder is not None:
+        if shift_factor != 1:
+            raise ValueError(f"shift_factor = {shift_factor!r} applies to the synthetic tracks only, but the "
+                             f"real NTIRE 2018 inputs {folder} are used: set shift_factor to 1")
         split = "train" if side == "train" else "valid"
-        if (data.div2k_root / f"DIV2K_{split}_LR_{track}").is_dir():
-            if shift_factor != 1:
-                raise ValueError(f"shift_factor = {shift_factor!r} applies to the synthetic tracks only, but the "
-                                 f"real NTIRE 2018 inputs {data.div2k_root / f'DIV2K_{split}_LR_{track}'} are used: "
-                                 "set shift_factor to 1")
-            return real_track_inputs(data.div2k_root, split, track, images.names)  # type: ignore[arg-type]
+        return real_track_inputs(folder.parent, split, track, images.names)  # type: ignore[arg-type]
     return synthetic_track_inputs(images, track, seed=seed, shift_factor=shift_factor)
+
+
+def real_track_folder(data: SRData, track: str, *, side: Literal["train", "evaluation"]) -> Path | None:
+    """The folder of the real NTIRE 2018 ``track`` inputs that :func:`track_inputs` reads for ``side``
+    (``DIV2K_{train,valid}_LR_<track>`` of uncropped DIV2K data), or ``None`` (synthetic inputs)."""
+    if data.div2k_root is None or data.cropped:
+        return None
+    folder = data.div2k_root / f"DIV2K_{'train' if side == 'train' else 'valid'}_LR_{track}"
+    return folder if folder.is_dir() else None
+
+
+def draw_seed(seed: int, draw: int) -> int:
+    """Seed of degradation draw ``draw >= 1`` of a synthetic track (draw 0 uses ``seed`` itself)."""
+    digest = hashlib.sha256(f"{seed}\0draw\0{draw}".encode()).digest()
+    return int.from_bytes(digest[:4], "little")
+
+
+def denoiser_draws(data: SRData, track: str, *, seed: int, draws: int, shift_factor: float = 1.0
+                   ) -> tuple[DegradedSet, ...]:
+    """The extra degradation draws of the training images a denoiser trains on (``draws - 1`` of them).
+
+    Draw 0 is :func:`track_inputs` (training side); draws ``1 .. draws - 1`` degrade the same training
+    photographs again with new kernels, noise and shifts (seeds :func:`draw_seed`), so that a denoiser
+    on a few photographs cannot learn one noise pattern by heart. The real NTIRE 2018 inputs have one
+    degraded image per HR image: with them there are no extra draws (an empty tuple; the notebooks
+    record how many draws were used).
+    """
+    if isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
+        raise ValueError(f"dn_draws must be an integer >= 1 (degradation draws per training image), got {draws!r}")
+    if real_track_folder(data, track, side="train") is not None:
+        return ()
+    return tuple(synthetic_track_inputs(data.train, track, seed=draw_seed(seed, j), shift_factor=shift_factor)
+                 for j in range(1, draws))
 
 
 def cached_fingerprints(cache_root: Path) -> set[str]:

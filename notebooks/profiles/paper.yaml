@@ -50,6 +50,7 @@ notebooks:
     fine_tune_iterations: 100000
     fine_tune_lr: 0.00001
     dn_iterations: 0  # every module alike, as the thesis
+    dn_draws: 1  # one degraded input per HR image, as NTIRE 2018
     edsr_budget: chain
     recycle_pyramid: false
     dncnn_depth: 17
@@ -77,6 +78,7 @@ notebooks:
     fine_tune_iterations: 100000
     fine_tune_lr: 0.00001
     dn_iterations: 0  # every module alike, as the thesis
+    dn_draws: 1  # one degraded input per HR image, as NTIRE 2018
     edsr_budget: chain
     recycle_pyramid: false
   06_robot_trials:

@@ -40,6 +40,7 @@ notebooks:
     iterations: 20
     fine_tune_iterations: 5
     dn_iterations: 20
+    dn_draws: 2
     threads: 1
     dncnn_depth: 3
     dncnn_width: 8
@@ -59,6 +60,7 @@ notebooks:
     iterations: 20
     fine_tune_iterations: 5
     dn_iterations: 20
+    dn_draws: 2
     threads: 1
   06_robot_trials:
     repetitions: 1

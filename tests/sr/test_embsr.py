@@ -221,3 +221,34 @@ def test_configuration_errors() -> None:
         dataclasses.replace(config, denoiser=dataclasses.replace(config.denoiser, scale=2))
     with pytest.raises(ValueError, match="EMBSR chains exist"):
         embsr_chain({}, 3)
+
+
+def test_extra_degradation_draws_never_train_on_the_held_apart_images(hr_set: ImageSet) -> None:
+    first = synthetic_track_inputs(hr_set, "mild", seed=2)
+    extra = [synthetic_track_inputs(hr_set, "mild", seed=s) for s in (3, 4)]
+    pairs = embsr.denoiser_draw_pairs(first, extra, hr_set, registered=True, held_apart=1)
+    alone = denoiser_pairs(first, hr_set, registered=True)
+    # two extra draws of "a" (the held-apart "b" left out), then draw 0 of both, "b" last
+    assert len(pairs) == 2 + len(alone)
+    for (got_in, got_target), (want_in, want_target) in zip(pairs[-2:], alone):
+        assert np.array_equal(got_in, want_in) and np.array_equal(got_target, want_target)
+    b_inputs = [denoiser_pairs(d, hr_set, registered=True)[1][0] for d in extra]
+    assert not any(p[0].shape == b.shape and np.array_equal(p[0], b) for p in pairs[:2] for b in b_inputs)
+    assert not np.array_equal(pairs[0][0], pairs[1][0])  # two different draws of "a"
+    assert np.array_equal(pairs[0][1][:10, :10], alone[0][1][:10, :10]) or pairs[0][1].shape != alone[0][1].shape
+    with pytest.raises(ValueError, match="extra degradation draw 0"):
+        embsr.denoiser_draw_pairs(first, [synthetic_track_inputs(hr_set, "difficult", seed=3)], hr_set,
+                                  registered=True)
+    with pytest.raises(ValueError, match="held_apart"):
+        embsr.denoiser_draw_pairs(first, extra, hr_set, registered=True, held_apart=3)
+
+
+def test_a_denoiser_with_extra_draws_is_a_different_module(hr_set: ImageSet, cache: Path) -> None:
+    config = dataclasses.replace(tiny_config().denoiser, validation_images=1, validate_every=1)
+    first = synthetic_track_inputs(hr_set, "mild", seed=2)
+    one = embsr.train_denoiser(config, first, hr_set, registered=True, cache_root=cache, progress=False)
+    again = embsr.train_denoiser(config, first, hr_set, registered=True, extra_draws=(), cache_root=cache,
+                                 progress=False)
+    more = embsr.train_denoiser(config, first, hr_set, registered=True, cache_root=cache, progress=False,
+                                extra_draws=[synthetic_track_inputs(hr_set, "mild", seed=3)])
+    assert one.fingerprint == again.fingerprint != more.fingerprint

@@ -243,3 +243,24 @@ def test_single_networks_get_the_bicubic_residual_only_when_their_builder_takes_
 
     monkeypatch.setitem(ex.NETWORKS, "srcnn", srcnn)
     assert "bicubic_residual" not in settings.train_config("srcnn").network_kwargs
+
+
+def test_denoiser_draws_are_new_synthetic_draws_of_the_training_images(tmp_path: Path) -> None:
+    hr = load_embedded("astronaut")[:96, :96].copy()
+    images = ImageSet.from_images({"x": hr, "y": hr[::-1].copy()})
+    data = ex.SRData("embedded", "test", None, images, images, {"x": Path("x.png"), "y": Path("y.png")},
+                     {"x": Path("x.png"), "y": Path("y.png")})
+    first = ex.track_inputs(data, "mild", side="train", seed=0)
+    draws = ex.denoiser_draws(data, "mild", seed=0, draws=3)
+    assert len(draws) == 2 and all(d.kind == "synthetic" and list(d.inputs) == ["x", "y"] for d in draws)
+    assert len({first.fingerprint, *(d.fingerprint for d in draws)}) == 3
+    assert [d.fingerprint for d in ex.denoiser_draws(data, "mild", seed=0, draws=3)] == [d.fingerprint for d in draws]
+    assert ex.denoiser_draws(data, "mild", seed=0, draws=1) == ()
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="dn_draws"):
+            ex.denoiser_draws(data, "mild", seed=0, draws=bad)  # type: ignore[arg-type]
+    (tmp_path / "DIV2K_train_LR_mild").mkdir()
+    real = ex.SRData("real", "test", tmp_path, images, images, {}, {}, div2k_root=tmp_path)
+    assert ex.real_track_folder(real, "mild", side="train") == tmp_path / "DIV2K_train_LR_mild"
+    assert ex.real_track_folder(real, "mild", side="evaluation") is None
+    assert ex.denoiser_draws(real, "mild", seed=0, draws=8) == ()  # one degraded file per HR image
