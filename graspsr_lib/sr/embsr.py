@@ -369,6 +369,7 @@ def train_track(
     config: EMBSRConfig,
     *,
     denoiser_draws: Sequence[DegradedSet] = (),
+    denoiser_colour_only: bool = False,
     cache_root: Path | None = None,
     progress: bool = True,
     device: Device = "cpu",
@@ -376,7 +377,8 @@ def train_track(
     """Track 2 or 3 modules: ``dn_<track>`` (long), ``sr4to2_<track>``, ``sr2to1_<track>`` (recycled).
 
     ``denoiser_draws``: further degradation draws of the training images that ``dn_<track>`` also trains
-    on (:func:`train_denoiser`'s ``extra_draws``); the recycled modules train on ``degraded`` alone.
+    on (:func:`train_denoiser`'s ``extra_draws``), on the colour photographs alone with
+    ``denoiser_colour_only`` (its ``colour_only``); the recycled modules train on ``degraded`` alone, all images.
 
     ``track1`` must hold ``sr4to2`` and ``sr2to1`` (from :func:`train_track1`); they are the parents.
     The recycled modules are fine-tuned on the outputs of the preceding modules applied to the
@@ -385,7 +387,8 @@ def train_track(
     track = degraded.track
     check_same_names(degraded, hr_set)
     dn = train_denoiser(config.denoiser, degraded, hr_set, registered=True, rounding=config.rounding,
-                        max_shift_px=config.max_shift_px, extra_draws=denoiser_draws, cache_root=cache_root,
+                        max_shift_px=config.max_shift_px, extra_draws=denoiser_draws,
+                        colour_only=denoiser_colour_only, cache_root=cache_root,
                         progress=progress, device=device)
     modules = {f"dn_{track}": dn}
     def aligned() -> dict[str, np.ndarray]:

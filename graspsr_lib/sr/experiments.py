@@ -363,13 +363,15 @@ def train_sr_models(data: SRData, settings: SRSettings, *, cache_root: Path | No
 
 
 def train_denoisers(degraded: DegradedSet, data: SRData, settings: SRSettings, *,
-                    extra_draws: Sequence[DegradedSet] = (), cache_root: Path | None = None,
-                    progress: bool = True, device: str = "cpu") -> dict[str, TrainedModule]:
+                    extra_draws: Sequence[DegradedSet] = (), colour_only: bool = False,
+                    cache_root: Path | None = None, progress: bool = True, device: str = "cpu"
+                    ) -> dict[str, TrainedModule]:
     """The four networks of Table 3.2, keyed by the thesis's method names (:data:`DENOISER_METHODS`), each
-    trained on ``degraded`` and ``extra_draws`` (:func:`denoiser_draws`)."""
+    trained on ``degraded`` and ``extra_draws`` (:func:`denoiser_draws`), on the colour training
+    photographs only with ``colour_only`` (:func:`graspsr_lib.sr.tracks.train_denoiser`)."""
     return {name: train_denoiser(settings.train_config(network), degraded, data.train, registered=registered,
-                                 rounding=settings.rounding, extra_draws=extra_draws, cache_root=cache_root,
-                                 progress=progress, device=device)
+                                 rounding=settings.rounding, extra_draws=extra_draws, colour_only=colour_only,
+                                 cache_root=cache_root, progress=progress, device=device)
             for name, (network, registered) in DENOISER_METHODS.items()}
 
 

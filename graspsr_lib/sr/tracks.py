@@ -8,7 +8,8 @@
   (:func:`registration_margin`, :func:`crop_border`).
 * Denoisers (DnResNet, DnCNN; Table 3.2 and each track's ``dn_<track>``): pairs of input and x4 target,
   registered or as given (:func:`denoiser_pairs`), over several degradation draws of the same HR images
-  (:func:`denoiser_draw_pairs`), trained through the module cache (:func:`train_denoiser`).
+  (:func:`denoiser_draw_pairs`), optionally colour photographs only (:func:`colour_training_names`),
+  trained through the module cache (:func:`train_denoiser`).
 """
 from __future__ import annotations
 
@@ -186,8 +187,7 @@ def denoiser_draw_pairs(
             raise ValueError(
                 f"extra degradation draw {i} ({draw.kind} {draw.track}, images {list(draw.inputs)}) does not match "
                 f"the draw it extends ({degraded.kind} {degraded.track}, images {names})")
-        kept = DegradedSet(draw.track, draw.kind, {n: x for n, x in draw.inputs.items() if n not in held},
-                           draw.fingerprint, params=draw.params, files=draw.files)
+        kept = subset(draw, [n for n in names if n not in held])
         pairs += denoiser_pairs(kept, ImageSet({n: hr_set.images[n] for n in kept.inputs},
                                                hr_set.fingerprint),
                                 registered=registered, rounding=rounding, max_shift_px=max_shift_px)
@@ -204,6 +204,7 @@ def train_denoiser(
     rounding: Rounding = "per_pass",
     max_shift_px: float = DEFAULT_MAX_SHIFT_PX,
     extra_draws: Sequence[DegradedSet] = (),
+    colour_only: bool = False,
     cache_root: Path | None = None,
     progress: bool = True,
     device: Device = "cpu",
@@ -211,19 +212,62 @@ def train_denoiser(
     """A same-size restorer (DnResNet, DnCNN) trained on :func:`denoiser_pairs` of ``degraded``, and of
     each of ``extra_draws`` (further degradation draws of the same HR images) through
     :func:`denoiser_draw_pairs`; the held-apart validation images (the last
-    ``train_config.validation_images``) are scored on ``degraded`` only and never trained on."""
+    ``train_config.validation_images``) are scored on ``degraded`` only and never trained on.
+
+    ``colour_only``: grey HR images (:func:`is_grey`) are left out of the training pairs (the held-apart
+    images stay). A restorer of RGB inputs that sees grey targets learns that the three channels are
+    equal and averages them: on colour photographs its outputs lose saturation.
+    """
     held = train_config.validation_images
     parts: dict[str, Any] = {}
     if extra_draws:
         parts = {"extra_draws": [d.fingerprint for d in extra_draws], "held_apart": held}
+    if colour_only:
+        parts.update(colour_only=True, held_apart=held)
     data = recipe_fingerprint(recipe="denoiser", degraded=degraded.fingerprint, hr=hr_set.fingerprint,
                               registered=registered, rounding=rounding, max_shift_px=max_shift_px, **parts)
 
     def build() -> list[ImagePair]:
-        return denoiser_draw_pairs(degraded, extra_draws, hr_set, registered=registered, held_apart=held,
+        draws, images = [degraded, *extra_draws], hr_set
+        if colour_only:
+            names = colour_training_names(hr_set, held_apart=held)
+            draws = [subset(d, names) for d in draws]
+            images = ImageSet.from_images({n: hr_set.images[n] for n in names})
+        return denoiser_draw_pairs(draws[0], draws[1:], images, registered=registered, held_apart=held,
                                    rounding=rounding, max_shift_px=max_shift_px)
 
     return cached_module(train_config, build, data, cache_root=cache_root, progress=progress, device=device)
+
+
+def is_grey(image: np.ndarray) -> bool:
+    """True when the three channels of ``image`` (``(H, W, 3)``) are equal everywhere."""
+    return bool(np.array_equal(image[..., 0], image[..., 1]) and np.array_equal(image[..., 1], image[..., 2]))
+
+
+def colour_training_names(hr_set: ImageSet, *, held_apart: int) -> list[str]:
+    """The names of ``hr_set`` in order without its grey images, except the last ``held_apart`` (the
+    validation images), which are always kept; an error when no colour training image remains."""
+    names = hr_set.names
+    if not 0 <= held_apart < len(names):
+        raise ValueError(f"held_apart must be in [0, {len(names) - 1}] for {len(names)} images, got {held_apart!r}")
+    training, held = names[:len(names) - held_apart], names[len(names) - held_apart:]
+    colour = [n for n in training if not is_grey(hr_set.images[n])]
+    if not colour:
+        raise ValueError(f"colour_only: every training image is grey ({training}); a colour restorer needs at least "
+                         "one colour photograph (or set colour_only to False)")
+    return colour + held
+
+
+def subset(degraded: DegradedSet, names: Sequence[str]) -> DegradedSet:
+    """``degraded`` restricted to ``names`` (in that order), its parameters and files with it."""
+    missing = [n for n in names if n not in degraded.inputs]
+    if missing:
+        raise KeyError(f"{degraded.kind} {degraded.track} inputs hold no image {missing}; have {list(degraded.inputs)}")
+    inputs = {n: degraded.inputs[n] for n in names}
+    return DegradedSet(degraded.track, degraded.kind, inputs,
+                       recipe_fingerprint(recipe="subset", of=degraded.fingerprint, names=list(names)),
+                       params={n: degraded.params[n] for n in names if n in degraded.params},
+                       files={n: degraded.files[n] for n in names if n in degraded.files})
 
 
 def check_same_names(degraded: DegradedSet, hr_set: ImageSet) -> None:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from graspsr_lib.sr import embsr
+from graspsr_lib.sr import embsr, tracks
 from graspsr_lib.sr.embedded import load_embedded
 from graspsr_lib.sr.embsr import (
     DegradedSet,
@@ -252,3 +252,38 @@ def test_a_denoiser_with_extra_draws_is_a_different_module(hr_set: ImageSet, cac
     more = embsr.train_denoiser(config, first, hr_set, registered=True, cache_root=cache, progress=False,
                                 extra_draws=[synthetic_track_inputs(hr_set, "mild", seed=3)])
     assert one.fingerprint == again.fingerprint != more.fingerprint
+
+
+def test_colour_only_denoisers_leave_out_grey_training_images_but_keep_the_held_apart_ones(
+        hr_set: ImageSet, cache: Path) -> None:
+    grey = np.repeat(hr_set.images["a"][..., :1], 3, axis=2)
+    images = ImageSet.from_images({"g": grey, "a": hr_set.images["a"], "h": grey.copy()})
+    assert tracks.is_grey(grey) and not tracks.is_grey(hr_set.images["a"])
+    assert tracks.colour_training_names(images, held_apart=1) == ["a", "h"]  # the grey held-apart "h" stays
+    assert tracks.colour_training_names(images, held_apart=0) == ["a"]
+    with pytest.raises(ValueError, match="every training image is grey"):
+        tracks.colour_training_names(ImageSet.from_images({"g": grey, "a": hr_set.images["a"]}), held_apart=1)
+    degraded = synthetic_track_inputs(images, "mild", seed=2)
+    part = tracks.subset(degraded, ["a", "h"])
+    assert list(part.inputs) == ["a", "h"] and set(part.params) == {"a", "h"}
+    assert np.array_equal(part.inputs["a"], degraded.inputs["a"]) and part.fingerprint != degraded.fingerprint
+    with pytest.raises(KeyError, match="no image"):
+        tracks.subset(degraded, ["zz"])
+    config = dataclasses.replace(tiny_config().denoiser, validation_images=1, validate_every=1)
+    seen: list[int] = []
+    original = tracks.denoiser_draw_pairs
+
+    def spy(*args: object, **kwargs: object) -> list:
+        pairs = original(*args, **kwargs)  # type: ignore[arg-type]
+        seen.append(len(pairs))
+        return pairs
+
+    monkey = pytest.MonkeyPatch()
+    monkey.setattr(tracks, "denoiser_draw_pairs", spy)
+    try:
+        every = tracks.train_denoiser(config, degraded, images, registered=True, cache_root=cache, progress=False)
+        colour = tracks.train_denoiser(config, degraded, images, registered=True, colour_only=True, cache_root=cache,
+                                       progress=False)
+    finally:
+        monkey.undo()
+    assert seen == [3, 2] and every.fingerprint != colour.fingerprint
