@@ -74,7 +74,7 @@ fine_tune_iterations: int = 500  # batches of each re-training of a recycled mod
 fine_tune_lr: float = 0.0001  # Adam learning rate of the re-training (thesis 1e-5) [> 0]
 dn_iterations: int = 6000  # batches of each denoiser's training, DnCNN and DnResNet (0: iterations, as the thesis); at 3000 DnCNN on registered pairs still rose [>= 0]
 dn_draws: int = 8  # degradation draws per training photograph for the denoisers (synthetic tracks only; the real NTIRE files have one): new kernels, noise and shifts for a few photographs [>= 1]
-dn_colour_only: bool = True  # the denoisers train on the colour photographs only (held-apart ones kept): trained on grey ones too, they learn R = G = B and desaturate colour inputs
+dn_grey: str = "first_draw"  # the grey training photographs in the denoisers' training: every_draw, first_draw (draw 0 only; the extra draws degrade the colour ones) or none; with every draw they learn R = G = B and desaturate colour inputs, without any DnCNN over-fits the two colour ones [one of: every_draw, first_draw, none]
 precision: str = "auto"  # training precision: auto (bf16 only on a CPU with native bf16, else fp32), fp32 or bf16 [one of: auto, fp32, bf16]
 channels_last: bool = True  # train in the channels-last memory format (faster CPU convolutions)
 validate_every: int = 250  # iterations between validation PSNR measurements (learning curves) [>= 1]
@@ -275,16 +275,18 @@ runtime
 # steps, even started as the identity (`benchmarks/diag_misaligned_denoisers.py`, `docs/protocols.md`): the
 # thesis's finding that registration is critical, not under-training. Without the real NTIRE 2018 files,
 # the inputs come from the synthetic mild track (`graspsr_lib/sr/degradations.py`; `shift_factor` widens
-# its misalignment), whose parameters are recorded below. The denoisers train on the colour training
-# photographs only (`dn_colour_only`; with the grey ones their outputs lose saturation on colour inputs,
-# `docs/protocols.md`), each degraded `dn_draws` times with new kernels, noise and shifts.
+# its misalignment), whose parameters are recorded below. Each colour training photograph is degraded
+# `dn_draws` times with new kernels, noise and shifts, each grey one once (`dn_grey`: with every draw of
+# the grey ones the outputs lose saturation on colour inputs; with none DnCNN over-fits the two colour
+# photographs; `docs/protocols.md`, "Denoiser training data").
 
 # %%
 degraded_train = ex.track_inputs(data, "mild", side="train", seed=seed, shift_factor=shift_factor)
 degraded_eval = ex.track_inputs(data, "mild", side="evaluation", seed=seed, shift_factor=shift_factor)
-extra_draws = ex.denoiser_draws(data, "mild", seed=seed, draws=dn_draws, shift_factor=shift_factor)
+extra_draws = ex.denoiser_draws(data, "mild", seed=seed, draws=dn_draws, shift_factor=shift_factor,
+                               grey=dn_grey)
 denoisers = ex.train_denoisers(degraded_train, data, settings, extra_draws=extra_draws,
-                               colour_only=dn_colour_only, **common)
+                               colour_only=ex.grey_left_out(dn_grey), **common)
 dn_per_image = te.evaluate_denoisers(denoisers, degraded_eval, data, settings, device=device_name)
 dn_means = ev.summarise(dn_per_image, ["method"])
 table32 = tables.table_3_2(dn_means)
@@ -306,7 +308,7 @@ shifts = findings.input_shifts(degraded_eval, data.evaluation, rounding=settings
 gains = tables.registration_gain_table(dn_per_image)
 registration_note = findings.registration_note(gains, shifts, kind=degraded_eval.kind, shift_factor=shift_factor)
 dn_protocol = {**te.DENOISER_PROTOCOL.as_dict(), "track": "mild", "inputs": degraded_eval.kind,
-               "shift_factor": shift_factor, "dn_draws_used": 1 + len(extra_draws), "dn_colour_only": dn_colour_only, **judged, **recorded}
+               "shift_factor": shift_factor, "dn_draws_used": 1 + len(extra_draws), "dn_grey": dn_grey, **judged, **recorded}
 run.write_table(table32, "table_3_2_denoisers", thesis_ref="Table 3.2", sources=["sr_train", "sr_eval"],
                 caption=f"Mean PSNR (dB) in the x4 domain against the x4 bicubic downscale of HR, on the registered "
                         f"{degraded_eval.kind} track-2 (mild) inputs of the evaluation images (the unregistered input "

@@ -67,7 +67,7 @@ fine_tune_iterations: int = 500  # batches of each re-training of a recycled mod
 fine_tune_lr: float = 0.0001  # Adam learning rate of the re-training (thesis 1e-5) [> 0]
 dn_iterations: int = 6000  # batches of each denoiser's training, DnCNN and DnResNet (0: iterations, as the thesis); at 3000 DnCNN on registered pairs still rose [>= 0]
 dn_draws: int = 8  # degradation draws per training photograph for the denoisers (synthetic tracks only; the real NTIRE files have one): new kernels, noise and shifts for a few photographs [>= 1]
-dn_colour_only: bool = True  # the denoisers train on the colour photographs only (held-apart ones kept): trained on grey ones too, they learn R = G = B and desaturate colour inputs
+dn_grey: str = "first_draw"  # the grey training photographs in the denoisers' training: every_draw, first_draw (draw 0 only; the extra draws degrade the colour ones) or none; with every draw they learn R = G = B and desaturate colour inputs, without any DnCNN over-fits the two colour ones [one of: every_draw, first_draw, none]
 precision: str = "auto"  # training precision: auto (bf16 only on a CPU with native bf16, else fp32), fp32 or bf16 [one of: auto, fp32, bf16]
 channels_last: bool = True  # train in the channels-last memory format (faster CPU convolutions)
 validate_every: int = 250  # iterations between validation PSNR measurements (learning curves) [>= 1]
@@ -192,7 +192,7 @@ table33
 # ## Tables 3.4, 3.5 and Figs 3.6, 3.7: tracks 2 and 3, x4 with blur and noise
 #
 # Each track's chain is its denoiser `dn_<track>` (DnResNet, trained on the registered training inputs: the
-# colour photographs only with `dn_colour_only`, each degraded `dn_draws` times) followed by the x4 -> x2 and
+# colour photographs degraded `dn_draws` times, the grey ones once with `dn_grey`) followed by the x4 -> x2 and
 # x2 -> x1 modules of track 1 recycled on the denoiser's outputs (all training photographs).
 
 # %%
@@ -208,9 +208,10 @@ for track, table_name, fig_name, thesis_ref, thesis_fig in (
     track_eval_inputs[track] = degraded_eval
     degradation_frames += [tables.degradation_table(degraded_train).assign(track=track, side="train"),
                            tables.degradation_table(degraded_eval).assign(track=track, side="evaluation")]
-    extra_draws = ex.denoiser_draws(data, track, seed=seed, draws=dn_draws, shift_factor=shift_factor)
+    extra_draws = ex.denoiser_draws(data, track, seed=seed, draws=dn_draws, shift_factor=shift_factor,
+                                   grey=dn_grey)
     modules = train_track(degraded_train, data.train, models.track1, settings.embsr_config(),
-                          denoiser_draws=extra_draws, denoiser_colour_only=dn_colour_only, **common)
+                          denoiser_draws=extra_draws, denoiser_colour_only=ex.grey_left_out(dn_grey), **common)
     track_modules.update(modules)
     known.update({m.fingerprint: m for m in modules.values()})
     chain = embsr_chain(modules, track, self_ensemble=settings.self_ensemble)

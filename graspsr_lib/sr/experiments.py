@@ -44,6 +44,7 @@ from graspsr_lib.sr.embsr import (
     train_denoiser,
     train_track1,
 )
+from graspsr_lib.sr.tracks import is_grey
 from graspsr_lib.sr.figures import centre_crop_box
 from graspsr_lib.sr.networks import NETWORKS
 from graspsr_lib.sr.patches import ImagePair
@@ -362,13 +363,30 @@ def train_sr_models(data: SRData, settings: SRSettings, *, cache_root: Path | No
     return models
 
 
+DN_GREY = ("every_draw", "first_draw", "none")
+"""Values of the notebooks' ``dn_grey`` parameter: where the grey training photographs enter a denoiser's
+training pairs. ``every_draw``: in every degradation draw, as the colour ones; ``first_draw``: in draw 0
+only (the extra draws of :func:`denoiser_draws` degrade the colour photographs alone); ``none``: left out
+(the held-apart validation images stay). A restorer of RGB inputs that sees many grey targets learns
+R = G = B and desaturates colour inputs; one that sees only the few colour photographs over-fits them
+(``docs/protocols.md``, "Denoiser training data")."""
+
+
+def grey_left_out(dn_grey: str) -> bool:
+    """Whether ``dn_grey`` (one of :data:`DN_GREY`) leaves the grey training photographs out altogether
+    (the ``colour_only`` of :func:`graspsr_lib.sr.tracks.train_denoiser`); an error for other values."""
+    if dn_grey not in DN_GREY:
+        raise ValueError(f"dn_grey must be one of {list(DN_GREY)}, got {dn_grey!r}")
+    return dn_grey == "none"
+
+
 def train_denoisers(degraded: DegradedSet, data: SRData, settings: SRSettings, *,
                     extra_draws: Sequence[DegradedSet] = (), colour_only: bool = False,
                     cache_root: Path | None = None, progress: bool = True, device: str = "cpu"
                     ) -> dict[str, TrainedModule]:
     """The four networks of Table 3.2, keyed by the thesis's method names (:data:`DENOISER_METHODS`), each
     trained on ``degraded`` and ``extra_draws`` (:func:`denoiser_draws`), on the colour training
-    photographs only with ``colour_only`` (:func:`graspsr_lib.sr.tracks.train_denoiser`)."""
+    photographs only with ``colour_only`` (:func:`grey_left_out`; :func:`graspsr_lib.sr.tracks.train_denoiser`)."""
     return {name: train_denoiser(settings.train_config(network), degraded, data.train, registered=registered,
                                  rounding=settings.rounding, extra_draws=extra_draws, colour_only=colour_only,
                                  cache_root=cache_root, progress=progress, device=device)
@@ -410,21 +428,31 @@ def draw_seed(seed: int, draw: int) -> int:
     return int.from_bytes(digest[:4], "little")
 
 
-def denoiser_draws(data: SRData, track: str, *, seed: int, draws: int, shift_factor: float = 1.0
-                   ) -> tuple[DegradedSet, ...]:
+def denoiser_draws(data: SRData, track: str, *, seed: int, draws: int, shift_factor: float = 1.0,
+                   grey: str = "every_draw") -> tuple[DegradedSet, ...]:
     """The extra degradation draws of the training images a denoiser trains on (``draws - 1`` of them).
 
     Draw 0 is :func:`track_inputs` (training side); draws ``1 .. draws - 1`` degrade the same training
     photographs again with new kernels, noise and shifts (seeds :func:`draw_seed`), so that a denoiser
-    on a few photographs cannot learn one noise pattern by heart. The real NTIRE 2018 inputs have one
+    on a few photographs cannot learn one noise pattern by heart; with ``grey`` other than ``every_draw``
+    (:data:`DN_GREY`) they degrade the colour photographs only. The real NTIRE 2018 inputs have one
     degraded image per HR image: with them there are no extra draws (an empty tuple; the notebooks
     record how many draws were used).
     """
     if isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
         raise ValueError(f"dn_draws must be an integer >= 1 (degradation draws per training image), got {draws!r}")
-    if real_track_folder(data, track, side="train") is not None:
+    grey_left_out(grey)
+    if real_track_folder(data, track, side="train") is not None or draws == 1:
         return ()
-    return tuple(synthetic_track_inputs(data.train, track, seed=draw_seed(seed, j), shift_factor=shift_factor)
+    images = data.train
+    if grey != "every_draw":
+        colour = [n for n in images.names if not is_grey(images.images[n])]
+        if not colour:
+            raise ValueError(f"dn_grey = {grey!r}: every training image is grey ({images.names}); the extra draws "
+                             "need a colour photograph (or set dn_grey to every_draw)")
+        images = ImageSet({n: images.images[n] for n in colour},
+                          recipe_fingerprint(recipe="colour images", of=images.fingerprint, names=colour))
+    return tuple(synthetic_track_inputs(images, track, seed=draw_seed(seed, j), shift_factor=shift_factor)
                  for j in range(1, draws))
 
 

@@ -175,7 +175,8 @@ def denoiser_draw_pairs(
     First the pairs of each of ``extra_draws`` without its last ``held_apart`` images (the validation
     images of :class:`graspsr_lib.sr.training.TrainConfig`, which must never be trained on), then all
     pairs of ``degraded``, so that the last ``held_apart`` pairs are the held-apart images of ``degraded``.
-    Each extra draw must be of ``degraded``'s track and kind and hold the same image names in the same order.
+    Each extra draw must be of ``degraded``'s track and kind and hold some of its image names in the same
+    order (a draw of the colour photographs only, say).
     """
     names = list(degraded.inputs)
     if not 0 <= held_apart <= len(names):
@@ -183,11 +184,13 @@ def denoiser_draw_pairs(
     held = set(names[len(names) - held_apart:])
     pairs: list[ImagePair] = []
     for i, draw in enumerate(extra_draws):
-        if (draw.track, draw.kind, list(draw.inputs)) != (degraded.track, degraded.kind, names):
+        drawn = list(draw.inputs)
+        if (draw.track, draw.kind) != (degraded.track, degraded.kind) or drawn != [n for n in names if n in drawn]:
             raise ValueError(
-                f"extra degradation draw {i} ({draw.kind} {draw.track}, images {list(draw.inputs)}) does not match "
-                f"the draw it extends ({degraded.kind} {degraded.track}, images {names})")
-        kept = subset(draw, [n for n in names if n not in held])
+                f"extra degradation draw {i} ({draw.kind} {draw.track}, images {drawn}) does not match "
+                f"the draw it extends ({degraded.kind} {degraded.track}, images {names}): it must hold some of "
+                "those images in the same order")
+        kept = subset(draw, [n for n in drawn if n not in held])
         pairs += denoiser_pairs(kept, ImageSet({n: hr_set.images[n] for n in kept.inputs},
                                                hr_set.fingerprint),
                                 registered=registered, rounding=rounding, max_shift_px=max_shift_px)
@@ -231,7 +234,7 @@ def train_denoiser(
         draws, images = [degraded, *extra_draws], hr_set
         if colour_only:
             names = colour_training_names(hr_set, held_apart=held)
-            draws = [subset(d, names) for d in draws]
+            draws = [subset(d, [n for n in names if n in d.inputs or d is degraded]) for d in draws]
             images = ImageSet.from_images({n: hr_set.images[n] for n in names})
         return denoiser_draw_pairs(draws[0], draws[1:], images, registered=registered, held_apart=held,
                                    rounding=rounding, max_shift_px=max_shift_px)

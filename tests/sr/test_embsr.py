@@ -241,6 +241,13 @@ def test_extra_degradation_draws_never_train_on_the_held_apart_images(hr_set: Im
                                   registered=True)
     with pytest.raises(ValueError, match="held_apart"):
         embsr.denoiser_draw_pairs(first, extra, hr_set, registered=True, held_apart=3)
+    # an extra draw may hold some of the images (the colour ones), in the same order, never others
+    only_a = [tracks.subset(d, ["a"]) for d in extra]
+    part = embsr.denoiser_draw_pairs(first, only_a, hr_set, registered=True)
+    assert len(part) == 2 + len(alone)
+    assert all(np.array_equal(p[0], q[0]) for p, q in zip(part[:2], pairs[:2]))
+    with pytest.raises(ValueError, match="same order"):
+        embsr.denoiser_draw_pairs(first, [tracks.subset(extra[0], ["b", "a"])], hr_set, registered=True)
 
 
 def test_a_denoiser_with_extra_draws_is_a_different_module(hr_set: ImageSet, cache: Path) -> None:
@@ -287,3 +294,15 @@ def test_colour_only_denoisers_leave_out_grey_training_images_but_keep_the_held_
     finally:
         monkey.undo()
     assert seen == [3, 2] and every.fingerprint != colour.fingerprint
+    # extra draws of the colour training image only ("first_draw"), with and without colour_only: the grey
+    # held-apart "h" is in draw 0 alone, and "g" trains once or not at all
+    colour_draw = tracks.subset(synthetic_track_inputs(images, "mild", seed=5), ["a"])
+    monkey.setattr(tracks, "denoiser_draw_pairs", spy)
+    try:
+        once = tracks.train_denoiser(config, degraded, images, registered=True, extra_draws=[colour_draw],
+                                     cache_root=cache, progress=False)
+        never = tracks.train_denoiser(config, degraded, images, registered=True, extra_draws=[colour_draw],
+                                      colour_only=True, cache_root=cache, progress=False)
+    finally:
+        monkey.undo()
+    assert seen[2:] == [4, 3] and len({every.fingerprint, colour.fingerprint, once.fingerprint, never.fingerprint}) == 4

@@ -264,3 +264,29 @@ def test_denoiser_draws_are_new_synthetic_draws_of_the_training_images(tmp_path:
     assert ex.real_track_folder(real, "mild", side="train") == tmp_path / "DIV2K_train_LR_mild"
     assert ex.real_track_folder(real, "mild", side="evaluation") is None
     assert ex.denoiser_draws(real, "mild", seed=0, draws=8) == ()  # one degraded file per HR image
+
+
+def test_dn_grey_first_draw_degrades_only_the_colour_photographs_again() -> None:
+    hr = load_embedded("astronaut")[:96, :96].copy()
+    grey = np.repeat(hr[..., :1], 3, axis=2)
+    images = ImageSet.from_images({"g": grey, "x": hr, "y": hr[::-1].copy()})
+    files = {n: Path(f"{n}.png") for n in images.images}
+    data = ex.SRData("embedded", "test", None, images, images, files, files)
+    every = ex.denoiser_draws(data, "mild", seed=0, draws=3)
+    first = ex.denoiser_draws(data, "mild", seed=0, draws=3, grey="first_draw")
+    assert [list(d.inputs) for d in every] == [["g", "x", "y"]] * 2
+    assert [list(d.inputs) for d in first] == [["x", "y"]] * 2
+    for a, b in zip(every, first):  # the same draws of the colour photographs (per-image seeds)
+        assert all(np.array_equal(a.inputs[n], b.inputs[n]) for n in ("x", "y")) and a.fingerprint != b.fingerprint
+    assert [d.fingerprint for d in ex.denoiser_draws(data, "mild", seed=0, draws=3, grey="none")] == \
+        [d.fingerprint for d in first]
+    assert ex.grey_left_out("none") and not ex.grey_left_out("first_draw") and not ex.grey_left_out("every_draw")
+    with pytest.raises(ValueError, match="dn_grey must be one of"):
+        ex.denoiser_draws(data, "mild", seed=0, draws=3, grey="some")
+    with pytest.raises(ValueError, match="dn_grey must be one of"):
+        ex.grey_left_out("colour")
+    only_grey = ImageSet.from_images({"g": grey})
+    data = ex.SRData("embedded", "test", None, only_grey, only_grey, {"g": files["g"]}, {"g": files["g"]})
+    with pytest.raises(ValueError, match="every training image is grey"):
+        ex.denoiser_draws(data, "mild", seed=0, draws=2, grey="first_draw")
+    assert len(ex.denoiser_draws(data, "mild", seed=0, draws=2)) == 1
