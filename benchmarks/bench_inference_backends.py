@@ -12,7 +12,8 @@ Cases (batch 1, random weights where the speed does not depend on them):
 Variants: ``torch_eager`` (the eval model as loaded, fp32, contiguous), ``torch_best`` (the detector's
 BN-folded channels-last copy, :func:`graspsr_lib.grasp.inference.inference_copy`; for SR the channels-last
 model; bf16 weights only where :func:`graspsr_lib.common.cpu.default_precision` says bf16), ``onnxruntime``
-and ``openvino`` (the exported fp32 graph, :mod:`graspsr_lib.common.onnx_runtime`, ``--threads`` threads).
+and ``openvino`` (the exported fp32 graph, :mod:`graspsr_lib.common.onnx_runtime`, ``--threads`` threads;
+OpenVINO computes in bf16 where ``default_precision`` says bf16, its session's ``precision="auto"``).
 Each case times its variants in interleaved rounds (one call of each per round, ``--rounds`` rounds after a
 warm-up call each), so that load on the shared machine hits all alike; medians and bests are reported,
 and the ratios to the fastest torch variant.
@@ -85,7 +86,7 @@ def onnx_calls(path: Path, x: np.ndarray, threads: int) -> dict[str, Callable[[]
     calls = {}
     for backend in ONNX_RUNTIMES:
         if backend in available_backends():
-            session = OnnxSession(path, backend, threads=threads)
+            session = OnnxSession(path, backend, threads=threads, precision="auto")
             calls[backend] = (lambda s=session: s.run(x))
     return calls
 

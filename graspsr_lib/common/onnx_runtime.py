@@ -3,9 +3,12 @@
 An exported network (an ``.onnx`` file, see :mod:`graspsr_lib.grasp.export` and :mod:`graspsr_lib.sr.export`)
 runs through an :class:`OnnxSession`: float32 ``(N, C, H, W)`` numpy in, the graph's first output as float32
 numpy out, on ``threads`` CPU threads. ONNX Runtime (``CPUExecutionProvider``) and OpenVINO (``CPU`` device,
-reading the ONNX file directly) are the two runtimes; OpenVINO is told to compute in f32 unless
-:func:`graspsr_lib.common.cpu.default_precision` says bf16 (it would otherwise pick bf16 by itself on a CPU
-with AMX, changing the numbers).
+reading the ONNX file directly) are the two runtimes. A session computes in fp32 unless asked otherwise
+(``precision``): OpenVINO is told ``INFERENCE_PRECISION_HINT: f32``, since on a CPU with native bf16
+(avx512_bf16 or AMX) it would pick bf16 by itself and its outputs would no longer match torch's (grasp
+corners moved by up to 0.09 px, SR outputs by up to 0.004 on a [0, 1] scale, measured on an AMD EPYC with
+avx512_bf16). ``precision="auto"`` (bf16 where :func:`graspsr_lib.common.cpu.default_precision` says so)
+is for speed measurements that state their precision.
 
 ``auto`` (:func:`choose_backend`) is the fastest runtime available on this machine for one model: a short
 timing of torch against every available ONNX runtime, done once and recorded as JSON in
@@ -42,6 +45,8 @@ RUNTIME_MODULES: dict[str, str] = {"onnxruntime": "onnxruntime", "openvino": "op
 #: Packages whose versions key a recorded choice (a new runtime version may change the winner).
 CHOICE_PACKAGES: tuple[str, ...] = ("torch", "onnx", "onnxruntime", "openvino", "numpy")
 CHOICE_FOLDER = "backend_choice"
+#: What :class:`OnnxSession` accepts as ``precision``.
+SESSION_PRECISIONS: tuple[str, ...] = ("fp32", "bf16", "auto")
 
 
 def check_backend(name: str, *, allow_auto: bool = True) -> str:
@@ -77,10 +82,17 @@ class OnnxSession:
     """One ONNX graph loaded by ONNX Runtime or OpenVINO on the CPU.
 
     :meth:`run` takes float32 ``(N, C, H, W)`` (the graph's one input) and returns its first output as
-    float32 numpy. ``threads``: intra-op CPU threads (``None``: the runtime's default).
+    float32 numpy. ``threads``: intra-op CPU threads (``None``: the runtime's default). ``precision``
+    (:data:`SESSION_PRECISIONS`): ``"fp32"`` (default; the outputs match torch in fp32 on any CPU),
+    ``"bf16"`` (OpenVINO only) or ``"auto"`` (OpenVINO in bf16 on a CPU with native bf16, else fp32;
+    ONNX Runtime's CPU provider always computes in fp32). :attr:`precision` is what it computes in.
     """
 
-    def __init__(self, path: Path, backend: str, *, threads: int | None = None) -> None:
+    def __init__(self, path: Path, backend: str, *, threads: int | None = None, precision: str = "fp32") -> None:
+        if precision not in SESSION_PRECISIONS:
+            raise ValueError(f"precision={precision!r}; expected one of {', '.join(SESSION_PRECISIONS)}")
+        if precision == "bf16" and backend == "onnxruntime":
+            raise ValueError("precision='bf16': ONNX Runtime's CPU provider computes in fp32; use openvino for bf16")
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"{path}: no ONNX file there")
@@ -108,7 +120,7 @@ class OnnxSession:
         else:
             import openvino as ov
 
-            self.precision = default_precision()
+            self.precision = default_precision() if precision == "auto" else precision
             config: dict[str, Any] = {"INFERENCE_PRECISION_HINT": "bf16" if self.precision == "bf16" else "f32"}
             if threads is not None:
                 config["INFERENCE_NUM_THREADS"] = threads

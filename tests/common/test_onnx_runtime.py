@@ -96,6 +96,35 @@ def test_an_onnx_session_matches_torch(tmp_path: Path, backend: str) -> None:
     got = session.run(x.numpy())
     assert got.dtype == np.float32 and got.shape == expected.shape
     np.testing.assert_allclose(got, expected, rtol=1e-4, atol=1e-5)
-    assert session.describe()["backend"] == backend and session.describe()["precision"] in ("fp32", "bf16")
+    # fp32 by default on any CPU: on one with native bf16 OpenVINO would otherwise compute in bf16
+    assert session.describe()["backend"] == backend and session.describe()["precision"] == "fp32"
     with pytest.raises(FileNotFoundError, match="no ONNX file"):
         rt.OnnxSession(tmp_path / "absent.onnx", backend)
+    with pytest.raises(ValueError, match="precision='fp16'; expected one of fp32, bf16, auto"):
+        rt.OnnxSession(path, backend, precision="fp16")
+
+
+def test_session_precision_auto_follows_the_cpu_and_bf16_is_openvino_only(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    net = nn.Sequential(nn.Conv2d(3, 4, 3, padding=1)).eval()
+    x = torch.rand(1, 3, 16, 16)
+    path = tmp_path / "net.onnx"
+    torch.onnx.export(net, (x,), str(path), dynamo=False, input_names=["x"], output_names=["y"], opset_version=17)
+    with pytest.raises(ValueError, match="ONNX Runtime's CPU provider computes in fp32"):
+        rt.OnnxSession(path, "onnxruntime", precision="bf16")
+    assert rt.OnnxSession(path, "onnxruntime", precision="auto").precision == "fp32"
+    if rt.unavailable_reason("openvino") is not None:
+        pytest.skip(rt.unavailable_reason("openvino"))
+    native = rt.default_precision() == "bf16"
+    monkeypatch.setattr(rt, "default_precision", lambda: "fp32")
+    assert rt.OnnxSession(path, "openvino", precision="auto").precision == "fp32"
+    if not native:  # OpenVINO's bf16 hint needs a CPU with native bf16
+        return
+    monkeypatch.setattr(rt, "default_precision", lambda: "bf16")
+    assert rt.OnnxSession(path, "openvino", precision="auto").precision == "bf16"
+    assert rt.OnnxSession(path, "openvino").precision == "fp32"
+    session = rt.OnnxSession(path, "openvino", precision="bf16")
+    with torch.no_grad():
+        expected = net(x).numpy()
+    got = session.run(x.numpy())
+    assert session.precision == "bf16" and np.abs(got - expected).max() < 0.05
