@@ -14,6 +14,7 @@ papermill and nbformat are imported inside the functions that run notebooks (the
 from __future__ import annotations
 
 import json
+import logging
 import os
 import shutil
 import sys
@@ -139,6 +140,33 @@ def results_folder(results_root: Path, results_name: str) -> Path:
     return Path(results_root) / results_name
 
 
+PAPERMILL_FALSE_ALARMS: tuple[str, ...] = ("Passed unknown parameter: ", "Unable to parse line ")
+"""Starts of papermill warnings that :func:`quiet_papermill_inference` drops: papermill 2.7 skips every
+parameter line holding more than one ``=``, and our range notes (``[>= 0]``) hold one, so it warns that
+the parameters it was passed are unknown; it injects them all the same, and
+:func:`graspsr_lib.runner.profiles.resolve_parameters` has already checked every name and value."""
+PAPERMILL_LOGGERS: tuple[str, ...] = ("papermill", "papermill.translators")
+
+
+class _DropFalseAlarms(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not str(record.getMessage()).startswith(PAPERMILL_FALSE_ALARMS)
+
+
+@contextmanager
+def quiet_papermill_inference() -> Iterator[None]:
+    """Drop papermill's parameter-inference warnings (:data:`PAPERMILL_FALSE_ALARMS`) while inside."""
+    drop = _DropFalseAlarms()
+    loggers = [logging.getLogger(name) for name in PAPERMILL_LOGGERS]
+    for logger in loggers:
+        logger.addFilter(drop)
+    try:
+        yield
+    finally:
+        for logger in loggers:
+            logger.removeFilter(drop)
+
+
 @contextmanager
 def _kernel_environment(roles: DataRoles) -> Iterator[None]:
     """``$GRASPSR_DATA_DIR`` / ``$GRASPSR_REFERENCE_DIR`` set to the run's folders while its kernel runs.
@@ -235,7 +263,7 @@ def _run_locked(spec: NotebookSpec, profile: Profile, user_parameters: dict[str,
     load_at_start = load_average()
     started = time.perf_counter()
     try:
-        with _kernel_environment(roles):
+        with _kernel_environment(roles), quiet_papermill_inference():
             papermill.execute_notebook(
                 str(spec.path), str(executed), parameters=parameters, kernel_name=KERNEL_NAME,
                 cwd=str(paths.REPO_ROOT), progress_bar=sys.stderr.isatty() if progress_bar is None else progress_bar,

@@ -187,3 +187,35 @@ def test_repository_profiles_leave_the_grasp_precision_to_the_cpu_or_fix_it(name
     # 06 takes 03's detectors by cache key: it declares no copy of 03's training parameters
     copies = set(SETUP_PARAMETERS) & set(specs["06_robot_trials"].user_parameters) - {"seed"}
     assert not copies, f"06_robot_trials declares copies of 03's training parameters: {sorted(copies)}"
+
+
+def test_papermill_false_alarms_are_dropped_inside_the_runner_only(caplog: pytest.LogCaptureFixture) -> None:
+    """papermill skips parameter lines with two ``=`` (our ``[>= 0]`` notes) and then warns that the
+    parameters it injects are unknown; the runner drops those warnings and nothing else."""
+    import logging
+
+    import nbformat
+    import papermill.inspection
+
+    from graspsr_lib.runner.execute import quiet_papermill_inference
+
+    cell = nbformat.v4.new_code_cell('seed: int = 0  # seed [>= 0]\nname: str = "a"  # a name',
+                                     metadata={"tags": ["parameters"]})
+    nb = nbformat.v4.new_notebook(cells=[cell], metadata={"kernelspec": {"name": "python3", "language": "python",
+                                                                   "display_name": "Python 3"}})
+    logger = logging.getLogger("papermill")
+    with caplog.at_level(logging.WARNING):
+        found = {p.name for p in papermill.inspection._infer_parameters(nb)}
+        logger.warning("Passed unknown parameter: seed")
+    assert found == {"name"}  # papermill itself cannot read the annotated line
+    assert "Unable to parse line 1" in caplog.text and "Passed unknown parameter: seed" in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING), quiet_papermill_inference():
+        papermill.inspection._infer_parameters(nb)
+        logger.warning("Passed unknown parameter: seed")
+        logger.warning("Kernel died")
+    assert caplog.text.count("WARNING") == 1 and "Kernel died" in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        logger.warning("Passed unknown parameter: x")
+    assert "Passed unknown parameter: x" in caplog.text  # the filter is gone after the block
