@@ -72,7 +72,7 @@ lr_step_fraction: float = 0.6666666666666666  # fraction of a long training afte
 lr_decay: float = 0.1  # factor of that drop (thesis 0.1) [> 0, <= 1]
 fine_tune_iterations: int = 500  # batches of each re-training of a recycled module (thesis 100 epochs) [>= 0]
 fine_tune_lr: float = 0.0001  # Adam learning rate of the re-training (thesis 1e-5) [> 0]
-dn_iterations: int = 6000  # batches of each denoiser's training, DnCNN and DnResNet (0: iterations, as the thesis); at 3000 DnCNN on registered pairs still rose [>= 0]
+dn_iterations: int = 12000  # batches of each denoiser's training, DnCNN and DnResNet (0: iterations, as the thesis); at 6000 DnCNN (aligned) still rose 0.25 dB in the last quarter [>= 0]
 dn_draws: int = 8  # degradation draws per training photograph for the denoisers (synthetic tracks only; the real NTIRE files have one): new kernels, noise and shifts for a few photographs [>= 1]
 dn_grey: str = "first_draw"  # the grey training photographs in the denoisers' training: every_draw, first_draw (draw 0 only; the extra draws degrade the colour ones) or none; with every draw they learn R = G = B and desaturate colour inputs, without any DnCNN over-fits the two colour ones [one of: every_draw, first_draw, none]
 precision: str = "auto"  # training precision: auto (bf16 only on a CPU with native bf16, else fp32), fp32 or bf16 [one of: auto, fp32, bf16]
