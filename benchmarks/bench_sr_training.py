@@ -18,7 +18,8 @@ this tree's training precision on ``--threads`` threads, and each module's ``fra
 forward and the two backward products, of the batch of LR patches this tree trains on, counted by
 :func:`graspsr_lib.common.roofline.count_flops`) per second over the limit.
 
-Run: ``.venv/bin/python benchmarks/bench_sr_training.py [--before 867e038] [--rounds 6] [--steps 10]``.
+Run: ``.venv/bin/python benchmarks/bench_sr_training.py [--before 867e038] [--rounds 6] [--steps 10]
+[--name sr_training]`` (``--name``: another file stem, to keep the records of CPUs of both kinds).
 """
 from __future__ import annotations
 
@@ -103,6 +104,9 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=len(os.sched_getaffinity(0)))
     parser.add_argument("--timeout", type=float, default=600.0,
                         help="seconds one timed subprocess may run (raise it on a loaded machine)")
+    parser.add_argument("--name", default="sr_training",
+                        help="file stem under results/benchmarks/ (default: %(default)s; name another CPU's "
+                             "record, e.g. sr_training_native_bf16, to keep both)")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     precision = default_precision()
@@ -146,7 +150,7 @@ def main() -> None:
         "machine": machine(),
         "packages": {k: v for k, v in package_versions().items() if k in ("torch", "numpy")},
     }
-    print(f"wrote {write_benchmark('sr_training', record)}")
+    print(f"wrote {write_benchmark(args.name, record)}")
 
 
 if __name__ == "__main__":
